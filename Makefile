@@ -8,7 +8,7 @@ export MUJOCO_GL ?= egl
 
 .PHONY: install test demo bench lint format clean
 
-$(VENV)/.installed: pyproject.toml
+$(VENV)/.installed: pyproject.toml setup.py dijit_gym/sim/_tick_loop.c
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "$(TORCH_SPEC)"

@@ -95,12 +95,15 @@ def validate_motor_values(values, *, clip: bool = False) -> np.ndarray:
         raise ValueError(
             f"motor command must have shape ({N_MOTORS},), one value per motor {MOTOR_NAMES}; got shape {arr.shape}"
         )
-    if not np.issubdtype(arr.dtype, np.number) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"motor command must be finite numbers, got {arr!r}")
-    rounded = np.rint(arr.astype(np.float64))
-    if not np.allclose(rounded, arr):
-        raise ValueError(f"motor values are integers (servo degrees); got {arr!r}")
-    out = rounded.astype(np.int64)
+    if arr.dtype.kind in "iu":  # already integers: the common case, kept cheap
+        out = arr.astype(np.int64)
+    else:
+        if not np.issubdtype(arr.dtype, np.number) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"motor command must be finite numbers, got {arr!r}")
+        rounded = np.rint(arr.astype(np.float64))
+        if not np.allclose(rounded, arr):
+            raise ValueError(f"motor values are integers (servo degrees); got {arr!r}")
+        out = rounded.astype(np.int64)
     if clip:
         return np.clip(out, MOTOR_LO, MOTOR_HI)
     bad = np.flatnonzero((out < MOTOR_LO) | (out > MOTOR_HI))

@@ -62,10 +62,10 @@ class FourBar:
         return cls(arm, arm, ground, ground, 90.0)
 
 
-def play(previous: np.ndarray, driver: np.ndarray, width: np.ndarray) -> np.ndarray:
+def play(previous: np.ndarray, driver: np.ndarray, width: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """Backlash (play operator): the output follows the driver only when pushed by the gap's edge."""
     half = width / 2
-    return np.clip(previous, driver - half, driver + half)
+    return np.clip(previous, driver - half, driver + half, out=out)
 
 
 @dataclasses.dataclass(frozen=True)

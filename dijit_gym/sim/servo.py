@@ -3,10 +3,11 @@
 The servo output shaft is simulated by MuJoCo as a rotor with a `<position>` actuator: torque is
 capped at the stall torque, and joint damping = stall torque / no-load speed makes the torque fall
 linearly with speed, so a saturated servo runs at its no-load speed (a DC motor's torque-speed
-line). What MuJoCo cannot express is done here, once per 60 Hz tick:
+line). What MuJoCo cannot express is modelled here and in `tick_loop` (once per 60 Hz tick):
 - the command is an integer degree, sent as a PCA9685 pulse (12 bit at 60 Hz: 4.07 us a count);
 - deadband: the servo stops driving as soon as its error is inside half the deadband, so it comes
-  to rest short of the target on the side it came from, and ignores changes smaller than that.
+  to rest short of the target on the side it came from, and ignores changes smaller than that;
+- repeatability: the potentiometer reads the shaft with an error drawn for each new pulse.
 """
 
 from __future__ import annotations
@@ -90,34 +91,34 @@ def pulse_quantised_deg(values: np.ndarray) -> np.ndarray:
 
 
 class ServoElectronics:
-    """Per-tick servo controller logic for a bank of servos: deadband and potentiometer noise.
+    """Per-servo controller state for a bank of servos: the pulse, deadband and potentiometer.
 
     The servo compares the pulse with its potentiometer, which reads the shaft with an error
     drawn afresh for every new target (wiper noise and track resolution: the servo's
-    repeatability). Unit-agnostic: give every angle in the same unit.
+    repeatability). The per-tick drive logic is `tick_loop.drive_targets`. Arrays are updated in
+    place (the tick loop holds their addresses). Unit-agnostic: give every angle in one unit.
     """
 
     def __init__(self, deadband: np.ndarray, repeatability: np.ndarray, rng: np.random.Generator):
-        self.half_band = np.asarray(deadband, dtype=np.float64) / 2
-        self.repeatability = np.asarray(repeatability, dtype=np.float64)
-        self._limit = self.half_band + 1e-12
-        self.reset(np.zeros_like(self.half_band), rng)
+        self.half_band = np.array(deadband, dtype=np.float64) / 2
+        self.repeatability = np.array(repeatability, dtype=np.float64)
+        self.limit = self.half_band + 1e-12
+        self.pulse = np.zeros_like(self.half_band)
+        self.pot_error = np.zeros_like(self.half_band)
+        self.drive_target = np.zeros_like(self.half_band)
+        self.reset(self.pulse, rng)
 
     def reset(self, shaft: np.ndarray, rng: np.random.Generator) -> None:
+        """At rest at `shaft`, asked for where it is, with a perfect potentiometer reading."""
         self.rng = rng
-        self.drive_target = np.asarray(shaft, dtype=np.float64).copy()
-        self._pulse = self.drive_target.copy()
-        self._pot_error = np.zeros_like(self.drive_target)
+        self.drive_target[:] = shaft
+        self.pulse[:] = shaft
+        self.pot_error[:] = 0.0
 
-    def update(self, pulse_target: np.ndarray, shaft: np.ndarray) -> np.ndarray:
-        """Where the servo drives its shaft this tick, given the pulse's target and the shaft."""
-        new = pulse_target != self._pulse
+    def set_pulse(self, pulse_target: np.ndarray) -> None:
+        """A new pulse; servos whose target changed draw a new potentiometer error."""
+        new = pulse_target != self.pulse
         if new.any():
-            self._pulse = pulse_target.copy()
+            self.pulse[:] = pulse_target
             draw = self.rng.normal(0.0, 1.0, new.size) * self.repeatability
-            self._pot_error = np.where(new, draw, self._pot_error)
-        err = pulse_target - (shaft + self._pot_error)
-        # Outside the band: drive to the band's near edge. Inside: stop driving where it is.
-        edge = pulse_target - self._pot_error - np.copysign(self.half_band, err)
-        np.copyto(self.drive_target, edge, where=np.abs(err) > self._limit)
-        return self.drive_target
+            np.copyto(self.pot_error, draw, where=new)

@@ -27,12 +27,13 @@ from dijit_gym.head import (
 )
 from dijit_gym.sim.build import BuildParams, make_build
 from dijit_gym.sim.imu import ImuModel
-from dijit_gym.sim.linkage import HeadLinkage, play
+from dijit_gym.sim.linkage import HeadLinkage
 from dijit_gym.sim.model import ModelIndex, load_model
 from dijit_gym.sim.optics import SensorModel
 from dijit_gym.sim.render import BinocularRenderer
 from dijit_gym.sim.scene import SimScene
 from dijit_gym.sim.servo import ServoElectronics, pulse_quantised_deg
+from dijit_gym.sim.tick_loop import ServoBank, make_tick_loop
 
 RIGHT_EYE_DELAY_S = 0.033  # paper: "The right camera starts moving 33 ms after the left camera"
 RIGHT_EYE_MOTORS = np.array([MOTOR_INDEX[n] for n in ("right_pan", "right_tilt", "right_roll")])
@@ -51,6 +52,8 @@ class SimHead(Head):
     target_detector: "projection" reports the target's true image position plus detector noise
         (fast, no rendering); "aruco" renders and detects the marker with OpenCV, as the paper.
     defocus: "auto" renders depth for the thin-lens blur only where blur can exceed a pixel.
+    tick_loop: "auto" (the compiled C loop where built), "c" or "python" (the numpy reference);
+        both give identical results.
     """
 
     def __init__(
@@ -65,6 +68,7 @@ class SimHead(Head):
         target_detector: str = "projection",
         defocus: bool | str = "auto",
         right_eye_delay_s: float = RIGHT_EYE_DELAY_S,
+        tick_loop: str | None = None,
     ):
         width, height = _check_size(image_size)
         if target_detector not in TARGET_DETECTORS:
@@ -90,9 +94,26 @@ class SimHead(Head):
         self._electronics = ServoElectronics(
             np.radians(self.build.deadband_deg), np.radians(self.build.repeatability_deg), np.random.default_rng(0)
         )
-        self._backlash_rad = np.radians(self.build.backlash_deg)
+        self._servo_out_rad = np.zeros(N_MOTORS)  # updated in place by the tick loop
+        self._bank = ServoBank(
+            model=self.model,
+            data=self.data,
+            substeps=self._substeps,
+            pulse=self._electronics.pulse,
+            pot_error=self._electronics.pot_error,
+            half_band=self._electronics.half_band,
+            limit=self._electronics.limit,
+            drive_target=self._electronics.drive_target,
+            ctrl=self._ctrl,
+            shaft=self._shaft,
+            shaft_vel=self.data.qvel[self._servo_dof],
+            output=self._servo_out_rad,
+            backlash=np.radians(self.build.backlash_deg),
+        )
+        self._run_ticks = make_tick_loop(self._bank, tick_loop)
         self._linkage = HeadLinkage([self.build.eyes[cam].linkage for cam in CAMERAS], self.build.neck)
-        self._head_lo, self._head_hi = self.index.head_range_deg.T
+        self._head_lo, self._head_hi = self.index.head_range_deg.T.copy()
+        self._imu_body = dict(self.index.imu_bodies)
         self._imu_noise, self._sensor_noise = imu_noise, sensor_noise
         self._detection_noise_px = float(detection_noise_px)
         self._target_detector = target_detector
@@ -116,8 +137,7 @@ class SimHead(Head):
         self._shaft[:] = shaft
         self._ctrl[:] = shaft
         self._electronics.reset(shaft, self.rng)
-        self._servo_out_rad = shaft.copy()
-        self._pulse_rad = shaft.copy()
+        self._servo_out_rad[:] = shaft
         self._command = start.copy()
         self._applied = start.copy()
         self._pending: list[tuple[int, np.ndarray, np.ndarray]] = []
@@ -165,7 +185,8 @@ class SimHead(Head):
 
     def tick(self) -> HeadState:
         self._check_open()
-        self._advance()
+        self._apply_due_commands()
+        self._advance(1, settle=False)
         return self._finish_tick()
 
     def settle(self, *, max_ticks: int = 90, still_ticks: int = 2, tol_deg: float = 0.1) -> HeadState:
@@ -176,26 +197,27 @@ class SimHead(Head):
         head judges it from its IMUs. Same result, several times faster.
         """
         self._check_open()
-        tol = np.radians(tol_deg * TICK_HZ)
-        qvel = self.data.qvel[self._servo_dof]  # a view: reads the live velocities
-        still = 0
-        for _ in range(max_ticks):
-            self._advance()
-            moving = qvel.max() > tol or -qvel.min() > tol
-            still = 0 if (moving or self._pending) else still + 1
-            if still >= still_ticks:
-                break
+        if not (max_ticks >= 1 and still_ticks >= 1):
+            raise ValueError(f"max_ticks and still_ticks must be >= 1, got {max_ticks!r}, {still_ticks!r}")
+        max_ticks, still_ticks = int(max_ticks), int(still_ticks)
+        tol = float(np.radians(tol_deg * TICK_HZ))
+        left = max_ticks
+        while left > 0 and self._pending:
+            self._apply_due_commands()
+            if not self._pending:
+                break  # every command has reached its servo: from this tick on, stillness counts
+            next_due = min(due for due, _, _ in self._pending)
+            left -= self._advance(min(left, next_due - self._tick), settle=False)
+        if left > 0:
+            self._advance(left, settle=True, still_ticks=still_ticks, tol=tol)
         return self._finish_tick()
 
-    def _advance(self) -> None:
-        """One tick of servo physics and backlash; joints, cameras and IMUs are left stale."""
-        if self._pending:
-            self._apply_due_commands()
-        # Radians throughout the tick; degrees only where the linkage and the state need them.
-        self._ctrl[:] = self._electronics.update(self._pulse_rad, self._shaft)
-        mujoco.mj_step(self.model, self.data, nstep=self._substeps)
-        self._tick += 1
-        self._servo_out_rad = play(self._servo_out_rad, self._shaft, self._backlash_rad)
+    def _advance(self, ticks: int, settle: bool, still_ticks: int = 1, tol: float = 0.0) -> int:
+        """Up to `ticks` ticks of servo physics and backlash (stopping early once still, with
+        `settle`); joints, cameras and IMUs are left stale. Returns the ticks run."""
+        ran = self._run_ticks(ticks, settle, still_ticks, tol)
+        self._tick += ran
+        return ran
 
     def _finish_tick(self) -> HeadState:
         self._update_head_joints()
@@ -311,6 +333,9 @@ class SimHead(Head):
         return float(np.dot(self.scene.target_normal, centre - self.scene.target_position)) > 0
 
     def _apply_due_commands(self) -> None:
+        """Commands due by now reach their servos (new pulses, new potentiometer draws)."""
+        if not self._pending:
+            return
         keep = []
         for due, mask, values in self._pending:
             if due <= self._tick:
@@ -318,11 +343,11 @@ class SimHead(Head):
             else:
                 keep.append((due, mask, values))
         self._pending = keep
-        self._pulse_rad = np.radians(pulse_quantised_deg(self._applied))
+        self._electronics.set_pulse(np.radians(pulse_quantised_deg(self._applied)))
 
     def _update_head_joints(self) -> None:
         joints = self._linkage.joints_deg(np.degrees(self._servo_out_rad))
-        joints = np.clip(joints, self._head_lo, self._head_hi)  # mechanical stops
+        joints = np.minimum(np.maximum(joints, self._head_lo), self._head_hi)  # mechanical stops
         self.data.qpos[self.index.head_qpos] = np.radians(joints)
         self.data.qvel[self.index.head_dof] = 0.0
         mujoco.mj_kinematics(self.model, self.data)
@@ -330,7 +355,7 @@ class SimHead(Head):
 
     def _read_state(self) -> HeadState:
         t = self._tick / TICK_HZ
-        imu = np.stack([self._imus[cam].read(self.data.xquat[self.index.imu_bodies[cam]], t) for cam in CAMERAS])
+        imu = np.array([self._imus[cam].read(self.data.xquat[self._imu_body[cam]], t) for cam in CAMERAS])
         return HeadState(
             time_s=t,
             tick=self._tick,

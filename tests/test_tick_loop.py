@@ -1,0 +1,68 @@
+"""The compiled tick loop and its numpy reference give the same simulation, bit for bit."""
+
+import numpy as np
+import pytest
+
+from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_LO
+from dijit_gym.sim import SimHead
+from dijit_gym.sim.tick_loop import CTickLoop, ServoBank, c_kernel_available, make_tick_loop
+
+needs_kernel = pytest.mark.skipif(not c_kernel_available(), reason="the C tick loop was not built")
+
+
+def _trajectory(implementation: str) -> np.ndarray:
+    """Saccades, single frames and settles on a realistic build; every state it passes through."""
+    head = SimHead(2, seed=5, tick_loop=implementation)
+    rng = np.random.default_rng(1)
+    rows = []
+    for i in range(40):
+        values = np.clip(MOTOR_HOME + rng.integers(-15, 16, 9), MOTOR_LO, MOTOR_HI)
+        head.send_motor_command(values)
+        for _ in range(i % 4):  # commands still on their way while ticking frame by frame
+            head.tick()
+        state = head.settle(max_ticks=30 + i)
+        truth = head.ground_truth()
+        rows.append(
+            np.concatenate(
+                [head.data.qpos, head.data.qvel, head.data.ctrl, [state.tick], state.imu_euler_deg.ravel()]
+                + [truth["servo_output_deg"]]
+            )
+        )
+    head.close()
+    return np.array(rows)
+
+
+@needs_kernel
+def test_c_and_python_tick_loops_give_identical_trajectories():
+    c, python = _trajectory("c"), _trajectory("python")
+    assert c.shape == python.shape
+    np.testing.assert_array_equal(c, python)
+    assert np.ptp(c[:, -9:], axis=0).max() > 10  # the servos really moved
+
+
+def test_unknown_tick_loop_is_rejected_naming_the_choices():
+    with pytest.raises(ValueError, match="'auto', 'c', 'python'"):
+        SimHead("nominal", tick_loop="fortran")
+
+
+def test_settle_rejects_a_zero_tick_budget(nominal_head):
+    with pytest.raises(ValueError, match=">= 1"):
+        nominal_head.settle(max_ticks=0)
+
+
+def test_servo_bank_needs_contiguous_float64_arrays(nominal_head):
+    bank = nominal_head._bank
+    with pytest.raises(ValueError, match="half_band"):
+        ServoBank(**{**bank.__dict__, "half_band": bank.half_band.astype(np.float32)})
+
+
+@needs_kernel
+def test_settle_stops_early_once_still_and_runs_to_the_budget_otherwise():
+    head = SimHead("nominal", imu_noise=False, tick_loop="c")
+    assert isinstance(head._run_ticks, CTickLoop)
+    loop = make_tick_loop(head._bank, "c")
+    assert loop(50, True, 2, np.radians(6.0)) == 2  # at rest: still at once
+    head.send_motor_command(MOTOR_HOME + np.array([20, 0, 0, 20, 0, 0, 0, 0, 0]))
+    head._apply_due_commands()
+    assert loop(3, True, 2, np.radians(6.0)) == 3  # moving fast: runs its whole budget
+    head.close()
