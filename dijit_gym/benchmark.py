@@ -12,6 +12,7 @@ import time
 
 import gymnasium as gym
 import mujoco
+import numpy as np
 
 import dijit_gym  # noqa: F401  (registers the ids)
 from dijit_gym.sim.render import HEAD_BODY_GROUP
@@ -21,16 +22,17 @@ def _run_env(obs_mode: str, seconds: float, seed: int = 0) -> dict:
     env = gym.make("Dijit/Fixation-v0", obs_mode=obs_mode, build=1)
     head = env.unwrapped.head
     env.reset(seed=seed)
-    env.action_space.seed(seed)
-    for _ in range(20):  # warm up: renderer creation, caches
-        _, _, term, trunc, _ = env.step(env.action_space.sample())
+    # Random saccades, drawn beforehand: the policy's time is not the environment's.
+    actions = np.random.default_rng(seed).uniform(-1, 1, (4096, *env.action_space.shape)).astype(np.float32)
+    for i in range(20):  # warm up: renderer creation, caches
+        _, _, term, trunc, _ = env.step(actions[i])
         if term or trunc:
             env.reset()
     ticks0 = head.state.tick  # unseeded resets keep the head's clock running
     resets = steps = 0
     start = time.perf_counter()
     while time.perf_counter() - start < seconds:
-        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        _, _, term, trunc, _ = env.step(actions[steps % len(actions)])
         steps += 1
         if term or trunc:
             env.reset()

@@ -46,7 +46,7 @@ class MotorActionMapping:
         centre, scale = self._centre_and_scale(current)
         out = np.asarray(current, dtype=np.int64).copy()
         out[list(self.motors)] = np.rint(centre + scale * np.asarray(action, dtype=float)).astype(np.int64)
-        return np.clip(out, MOTOR_LO, MOTOR_HI)
+        return np.minimum(np.maximum(out, MOTOR_LO), MOTOR_HI)
 
     def to_action(self, values: np.ndarray, current: np.ndarray) -> np.ndarray:
         """The action that commands `values` (9 motors), clipped to [-1, 1]."""

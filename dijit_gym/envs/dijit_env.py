@@ -76,6 +76,8 @@ head (no simulated scene) reset waits up to `target_wait_s` for the experimenter
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
@@ -86,6 +88,7 @@ from dijit_gym.envs.actions import ACTION_MODES, MotorActionMapping
 from dijit_gym.envs.targets import (
     PAPER_START_HOME_PROB,
     TargetDistribution,
+    gaze_basis,
     head_frame_angles,
     rotate_towards,
 )
@@ -310,7 +313,7 @@ class DijitEnv(gym.Env):
             raise ValueError(
                 f"unknown target keys {sorted(unknown)}; allowed: amplitude_deg, direction_deg, depth_m, or position"
             )
-        for attempt in range(10):
+        for attempt in range(30):
             if attempt == 1 and self._start == "previous":
                 self.head.home()  # the gaze wandered where no target fits: start from home
                 self._start = "home"
@@ -333,49 +336,49 @@ class DijitEnv(gym.Env):
             "marker (dijit_gym.markers.TARGET) in view of both cameras"
         )
 
-    def _sample_target(self, spec: dict, batch: int = 128) -> np.ndarray | None:
-        """Draw a batch of candidate positions and return the first that fits, or None.
+    def _sample_target(self, spec: dict, tries: int = 12) -> np.ndarray | None:
+        """Draw up to `tries` candidate positions and return the first that fits, or None.
 
         A candidate lies `amplitude` deg from the cyclopean gaze towards image direction
         `direction`, at `depth`. It fits when both cameras see it, it is inside the target
         region, and (when no amplitude is given) the eyes' mean amplitude falls in the drawn bin:
-        the bins then hold per eye, vergence included.
+        the bins then hold per eye, vergence included. (One candidate at a time, in plain
+        floats: from home three in four fit, so this is far cheaper than a numpy batch.)
         """
         rng, sim = self.np_random, self._sim()
         lo, hi = self.targets.sample_bin(rng)
         # Vergence adds to the cyclopean amplitude, so propose a little below the bin as well.
-        amp = (
-            np.full(batch, float(spec["amplitude_deg"]))
-            if "amplitude_deg" in spec
-            else rng.uniform(max(0.0, lo - 3.0), hi, batch)
-        )
-        direction = (
-            np.full(batch, float(spec["direction_deg"])) if "direction_deg" in spec else rng.uniform(0, 360, batch)
-        )
-        depth = (
-            np.full(batch, float(spec["depth_m"])) if "depth_m" in spec else rng.uniform(*self.targets.depth_m, batch)
-        )
-        poses = [sim.camera_pose(cam) for cam in CAMERAS]
-        forward = poses[0][0][:, 2] + poses[1][0][:, 2]
-        up = -(poses[0][0][:, 1] + poses[1][0][:, 1])
-        rays = rotate_towards(forward, up, amp, direction)  # (batch, 3)
-        positions = (poses[0][1] + poses[1][1]) / 2 + depth[:, None] * rays
-        pan, tilt = head_frame_angles(rays, sim.head_rotation())
-        ok = (np.abs(pan) <= self.targets.region_deg[0]) & (np.abs(tilt) <= self.targets.region_deg[1])
-        amplitudes = []
-        for cam in CAMERAS:
-            pixels, z = sim.project_points(cam, positions)
-            k = self.head.intrinsics(cam)
-            margin = 0.06 * k.width
-            ok &= (z > 0.05) & (pixels[:, 0] >= margin) & (pixels[:, 0] <= k.width - 1 - margin)
-            ok &= (pixels[:, 1] >= margin) & (pixels[:, 1] <= k.height - 1 - margin)
-            x, y = (pixels[:, 0] - k.center[0]) / k.fx, (pixels[:, 1] - k.center[1]) / k.fy
-            amplitudes.append(np.degrees(np.arctan(np.hypot(x, y))))  # as angle_from_center
-        if "amplitude_deg" not in spec:
-            mean_amp = (amplitudes[0] + amplitudes[1]) / 2
-            ok &= (mean_amp >= lo) & (mean_amp < hi)
-        hits = np.flatnonzero(ok)
-        return positions[hits[0]] if hits.size else None
+        amp_lo = max(0.0, lo - 3.0)
+        depth_lo, depth_hi = self.targets.depth_m
+        region_pan, region_tilt = self.targets.region_deg
+        (rot_l, centre_l), (rot_r, centre_r) = (sim.camera_pose(cam) for cam in CAMERAS)
+        basis = gaze_basis(rot_l[:, 2] + rot_r[:, 2], -(rot_l[:, 1] + rot_r[:, 1]))
+        eye, head_rot = (centre_l + centre_r) / 2, sim.head_rotation()
+        gaze_pan, gaze_tilt = head_frame_angles(basis[0], head_rot)
+        reach = (spec["amplitude_deg"] if "amplitude_deg" in spec else hi) + 2.0  # 2 deg: sphere vs plane
+        if math.hypot(max(abs(gaze_pan) - region_pan, 0.0), max(abs(gaze_tilt) - region_tilt, 0.0)) > reach:
+            return None  # the gaze is too far out for any candidate to land inside the region
+        for u_amp, u_dir, u_depth in rng.random((tries, 3)).tolist():
+            amp = spec["amplitude_deg"] if "amplitude_deg" in spec else amp_lo + u_amp * (hi - amp_lo)
+            direction = spec["direction_deg"] if "direction_deg" in spec else 360.0 * u_dir
+            depth = spec["depth_m"] if "depth_m" in spec else depth_lo + u_depth * (depth_hi - depth_lo)
+            ray = rotate_towards(basis, float(amp), float(direction))
+            pan, tilt = head_frame_angles(ray, head_rot)
+            if abs(pan) > region_pan or abs(tilt) > region_tilt:
+                continue
+            position = eye + float(depth) * ray
+            amplitudes = []
+            for cam in CAMERAS:
+                pixel = sim.project(cam, position)
+                k = self.head.intrinsics(cam)
+                margin = 0.06 * k.width
+                if pixel is None or not k.in_image(pixel, margin=margin):
+                    break
+                amplitudes.append(angle_from_center(k, pixel).total_deg)
+            else:
+                if "amplitude_deg" in spec or lo <= (amplitudes[0] + amplitudes[1]) / 2 < hi:
+                    return position
+        return None
 
     def _sim(self):
         """The simulated head behind the scene (also behind an emulated hardware head), or None."""
@@ -450,5 +453,5 @@ def _check_box_action(action, space: spaces.Box) -> tuple[np.ndarray, bool]:
         raise ValueError(f"action must have shape {space.shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"action must be finite, got {arr}")
-    clipped = np.clip(arr, space.low, space.high)
-    return clipped, bool(np.any(clipped != arr))
+    clipped = np.minimum(np.maximum(arr, space.low), space.high)
+    return clipped, bool((clipped != arr).any())

@@ -40,11 +40,11 @@ def build(mode: str, head: Head, pixels: dict, images: dict | None) -> dict:
             if p is None:
                 px[i] = ((width - 1) / 2, (height - 1) / 2)
             else:
-                px[i] = np.clip(p, (-width, -height), (2 * width, 2 * height))
+                px[i] = min(max(p[0], -width), 2 * width), min(max(p[1], -height), 2 * height)
                 seen[i] = 1.0
         obs["target_px"] = px
         obs["target_visible"] = seen
-        obs["imu"] = np.clip(state.imu_euler_deg, -180, 180).astype(np.float32)
+        obs["imu"] = np.minimum(np.maximum(state.imu_euler_deg, -180), 180).astype(np.float32)
     if images is not None:
         for cam in CAMERAS:
             obs[cam] = np.array(images[cam], dtype=np.uint8, copy=True)

@@ -7,6 +7,7 @@ The paper placed its ArUco marker so that 58 % of saccades were within 6 deg of 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -52,22 +53,25 @@ def amplitude_bin(amplitude_deg: float) -> str:
     return BIN_LABELS[0] if a < PAPER_BINS_DEG[1][0] else BIN_LABELS[1] if a < PAPER_BINS_DEG[2][0] else BIN_LABELS[2]
 
 
-def rotate_towards(forward: np.ndarray, up: np.ndarray, amplitude_deg, direction_deg) -> np.ndarray:
-    """Unit directions `amplitude_deg` away from `forward`, towards image direction
-    `direction_deg` (0 = image right, 90 = image up). Angles may be arrays: (..., 3) out."""
-    forward = forward / np.linalg.norm(forward)
-    up = up - np.dot(up, forward) * forward
-    up = up / np.linalg.norm(up)
-    f, u = forward, up
+def gaze_basis(forward: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Rows: unit forward, right and up vectors of a gaze (up made orthogonal to forward)."""
+    f = np.asarray(forward, dtype=np.float64)
+    f = f / math.sqrt(float(f @ f))
+    u = np.asarray(up, dtype=np.float64)
+    u = u - float(u @ f) * f
+    u = u / math.sqrt(float(u @ u))
     right = np.array([f[1] * u[2] - f[2] * u[1], f[2] * u[0] - f[0] * u[2], f[0] * u[1] - f[1] * u[0]])
-    a = np.radians(np.asarray(amplitude_deg, dtype=np.float64))[..., None]
-    d = np.radians(np.asarray(direction_deg, dtype=np.float64))[..., None]
-    return np.cos(a) * forward + np.sin(a) * (np.cos(d) * right + np.sin(d) * up)
+    return np.stack([f, right, u])
 
 
-def head_frame_angles(direction_world: np.ndarray, head_rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(pan, tilt) in degrees of (..., 3) world directions in the head's frame (x fwd, y left, z up)."""
-    d = np.asarray(direction_world) @ head_rot
-    pan = np.degrees(np.arctan2(d[..., 1], d[..., 0]))
-    tilt = np.degrees(np.arctan2(d[..., 2], np.hypot(d[..., 0], d[..., 1])))
-    return pan, tilt
+def rotate_towards(basis: np.ndarray, amplitude_deg: float, direction_deg: float) -> np.ndarray:
+    """The unit direction `amplitude_deg` away from the basis' forward vector, towards image
+    direction `direction_deg` (0 = image right, 90 = image up)."""
+    a, d = math.radians(amplitude_deg), math.radians(direction_deg)
+    return np.array([math.cos(a), math.sin(a) * math.cos(d), math.sin(a) * math.sin(d)]) @ basis
+
+
+def head_frame_angles(direction_world: np.ndarray, head_rot: np.ndarray) -> tuple[float, float]:
+    """(pan, tilt) in degrees of a world direction in the head's frame (x fwd, y left, z up)."""
+    x, y, z = direction_world @ head_rot
+    return math.degrees(math.atan2(y, x)), math.degrees(math.atan2(z, math.hypot(x, y)))

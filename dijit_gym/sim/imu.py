@@ -96,12 +96,12 @@ class ImuModel:
         self.bias_rad = np.zeros(3)  # world-frame rotation vector (x, y: tilt; z: heading)
         self._t0: float | None = None
         self._t_last: float | None = None
-        self._quat = np.array([1.0, 0.0, 0.0, 0.0])
+        self._quat = (1.0, 0.0, 0.0, 0.0)
 
     @property
     def last_quaternion(self) -> np.ndarray:
         """The last reported quaternion (w, x, y, z): Q14 values when noise is on."""
-        return self._quat.copy()
+        return np.array(self._quat)
 
     @property
     def accuracy_deg(self) -> float:
@@ -116,7 +116,8 @@ class ImuModel:
     def read(self, quat_wxyz, time_s: float) -> np.ndarray:
         """Roll, pitch, yaw (deg) reported for the true orientation `quat_wxyz` at `time_s`."""
         try:
-            w, x, y, z = (float(v) for v in quat_wxyz)
+            flat = isinstance(quat_wxyz, np.ndarray) and quat_wxyz.shape == (4,)
+            w, x, y, z = quat_wxyz.tolist() if flat else (float(v) for v in quat_wxyz)
         except (TypeError, ValueError):
             raise ValueError(f"quat_wxyz must be 4 numbers (w, x, y, z), got {quat_wxyz!r}") from None
         norm = math.sqrt(w * w + x * x + y * y + z * z)
@@ -129,15 +130,16 @@ class ImuModel:
         if self._t_last is None:
             self._t0 = time_s
         if self.noise:
-            n = self.rng.standard_normal(6)
+            n = self.rng.standard_normal(6).tolist()
             if self._t_last is not None:
                 self._advance_bias(time_s - self._t_last, n[3:])
-            err = self.bias_rad + self.white_rad * n[:3]
+            b, white = self.bias_rad.tolist(), self.white_rad
+            err = (b[0] + white * n[0], b[1] + white * n[1], b[2] + white * n[2])
             q = _quat_mul(_quat_from_rotvec(err), q)
             sign = 1.0 if q[0] >= 0.0 else -1.0
             q = tuple(round(sign * v / Q14) * Q14 for v in q)
         self._t_last = time_s
-        self._quat = np.array(q)
+        self._quat = q
         return _euler_deg(q)
 
     def _advance_bias(self, dt: float, n: np.ndarray) -> None:

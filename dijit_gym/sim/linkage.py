@@ -119,30 +119,30 @@ class HeadLinkage:
         self._neck = neck
         self._grid = np.arange(-self.SPAN_DEG, self.SPAN_DEG + self.STEP_DEG / 2, self.STEP_DEG)
         bars = [bar for eye in self._eyes for bar in (eye.pan, eye.tilt)]
-        self._table = np.stack([bar.output_deg(self._grid) for bar in bars])  # (4, N)
-        self._flat = self._table.ravel()
-        self._row_start = np.arange(4) * self._table.shape[1]
-        offsets = [eye.horn_offset_deg for eye in self._eyes]
-        self._bar_offset = np.array([o[k] for o in offsets for k in (0, 1)])
-        self._roll_offset = np.array([o[2] for o in offsets])
-        self._roll_gain = np.array([eye.roll_gain for eye in self._eyes])
-        self._pan_from_tilt = np.array([eye.pan_from_tilt for eye in self._eyes])
-        self._tilt_from_pan = np.array([eye.tilt_from_pan for eye in self._eyes])
-        self._bar_inputs = np.array([0, 1, 3, 4])  # left pan, left tilt, right pan, right tilt
+        self._rows = [bar.output_deg(self._grid).tolist() for bar in bars]
+        self._offsets = [tuple(float(o) for o in eye.horn_offset_deg) for eye in self._eyes]
+        self._roll_gain = [float(eye.roll_gain) for eye in self._eyes]
+        self._pan_from_tilt = [float(eye.pan_from_tilt) for eye in self._eyes]
+        self._tilt_from_pan = [float(eye.tilt_from_pan) for eye in self._eyes]
 
     def joints_deg(self, servo_out_deg: np.ndarray) -> np.ndarray:
         """(9,) servo outputs (MOTORS order) -> (9,) joints: left pan/tilt/roll, right
-        pan/tilt/roll, neck pan/pitch/roll."""
-        x = servo_out_deg.take(self._bar_inputs) + self._bar_offset
-        pos = (x.clip(-self.SPAN_DEG, self.SPAN_DEG - self.STEP_DEG) + self.SPAN_DEG) * (1 / self.STEP_DEG)
-        i = pos.astype(np.int64)
-        frac = pos - i
-        lo, hi = self._flat.take(i + self._row_start), self._flat.take(i + self._row_start + 1)
-        bars = lo + (hi - lo) * frac
-        pan, tilt = bars[0::2], bars[1::2]
-        out = np.empty(9)
-        out[0:6:3] = pan + self._pan_from_tilt * tilt
-        out[1:6:3] = tilt + self._tilt_from_pan * pan
-        out[2:6:3] = self._roll_gain * (servo_out_deg[2:6:3] + self._roll_offset)
-        out[6:9] = self._neck.joints_deg(*servo_out_deg[6:9].tolist())
-        return out
+        pan/tilt/roll, neck pan/pitch/roll. (Plain floats: this runs after every saccade.)"""
+        s = servo_out_deg.tolist()
+        out = [0.0] * 9
+        for eye, (pan_off, tilt_off, roll_off) in enumerate(self._offsets):
+            base = 3 * eye
+            pan, tilt = self._bar(2 * eye, s[base] + pan_off), self._bar(2 * eye + 1, s[base + 1] + tilt_off)
+            out[base] = pan + self._pan_from_tilt[eye] * tilt
+            out[base + 1] = tilt + self._tilt_from_pan[eye] * pan
+            out[base + 2] = self._roll_gain[eye] * (s[base + 2] + roll_off)
+        out[6:9] = self._neck.joints_deg(*s[6:9])
+        return np.array(out)
+
+    def _bar(self, row: int, x: float) -> float:
+        """Four-bar `row` (left pan, left tilt, right pan, right tilt) at input x, from the table."""
+        pos = (min(max(x, -self.SPAN_DEG), self.SPAN_DEG - self.STEP_DEG) + self.SPAN_DEG) * (1 / self.STEP_DEG)
+        i = int(pos)
+        table = self._rows[row]
+        lo = table[i]
+        return lo + (table[i + 1] - lo) * (pos - i)

@@ -90,6 +90,15 @@ def pulse_quantised_deg(values: np.ndarray) -> np.ndarray:
     return (counts * COUNT_US - PULSE_CENTRE_US) / US_PER_DEG
 
 
+_TABLE_LO, _TABLE_HI = -180, 180
+_PULSE_RAD_TABLE = np.radians(pulse_quantised_deg(np.arange(_TABLE_LO, _TABLE_HI + 1)))
+
+
+def pulse_quantised_rad(values: np.ndarray) -> np.ndarray:
+    """`pulse_quantised_deg` in radians, by table, for integer values within +/-180."""
+    return _PULSE_RAD_TABLE[np.asarray(values) - _TABLE_LO]
+
+
 class ServoElectronics:
     """Per-servo controller state for a bank of servos: the pulse, deadband and potentiometer.
 

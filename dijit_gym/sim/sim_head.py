@@ -32,7 +32,7 @@ from dijit_gym.sim.model import ModelIndex, load_model
 from dijit_gym.sim.optics import SensorModel
 from dijit_gym.sim.render import BinocularRenderer
 from dijit_gym.sim.scene import SimScene
-from dijit_gym.sim.servo import ServoElectronics, pulse_quantised_deg
+from dijit_gym.sim.servo import ServoElectronics, pulse_quantised_rad
 from dijit_gym.sim.tick_loop import ServoBank, make_tick_loop
 
 RIGHT_EYE_DELAY_S = 0.033  # paper: "The right camera starts moving 33 ms after the left camera"
@@ -133,7 +133,7 @@ class SimHead(Head):
         start = MOTOR_HOME if motor_values is None else validate_motor_values(motor_values)
         self.rng = np.random.default_rng(seed)
         mujoco.mj_resetData(self.model, self.data)
-        shaft = np.radians(pulse_quantised_deg(start))
+        shaft = pulse_quantised_rad(start)
         self._shaft[:] = shaft
         self._ctrl[:] = shaft
         self._electronics.reset(shaft, self.rng)
@@ -249,14 +249,16 @@ class SimHead(Head):
     def locate_target(self) -> dict[str, np.ndarray | None]:
         if self._target_detector == "aruco":
             return super().locate_target()
-        out = {}
+        out = dict.fromkeys(CAMERAS)
+        if not self.scene.target_visible:
+            return out
+        target, normal = self.scene.target_position, self.scene.target_normal
         for cam in CAMERAS:
-            pixel = self.project(cam, self.scene.target_position)
-            if pixel is not None and self.scene.target_visible and self._faces(cam):
+            pixel = self.project(cam, target)
+            # The marker is found only from its printed side.
+            if pixel is not None and float(np.dot(normal, self._pose(cam)[1] - target)) > 0:
                 pixel = pixel + self.rng.normal(0.0, self._detection_noise_px, 2) if self._detection_noise_px else pixel
-                out[cam] = pixel if self.true_intrinsics(cam).in_image(pixel, margin=2) else None
-            else:
-                out[cam] = None
+                out[cam] = pixel if self._intrinsics[cam].in_image(pixel, margin=2) else None
         return out
 
     # ---- simulation-only ground truth -----------------------------------------------------
@@ -294,9 +296,9 @@ class SimHead(Head):
         p_cam = (np.asarray(points_world, dtype=np.float64) - centre) @ rot
         z = p_cam[:, 2]
         k = self._intrinsics[camera]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            pixels = p_cam[:, :2] * (k.fx, k.fy) / z[:, None] + (k.cx, k.cy)
-        pixels[z <= 1e-6] = -1e6
+        front = z > 1e-6
+        pixels = p_cam[:, :2] * ((k.fx, k.fy) / np.where(front, z, 1.0)[:, None]) + (k.cx, k.cy)
+        pixels[~front] = -1e6
         return pixels, z
 
     def head_rotation(self) -> np.ndarray:
@@ -306,10 +308,11 @@ class SimHead(Head):
     def project(self, camera: str, point_world) -> np.ndarray | None:
         """True pixel of a world point in `camera`, or None when it is behind the camera."""
         rot, centre = self._pose(check_camera(camera))
-        p_cam = rot.T @ (np.asarray(point_world, dtype=np.float64) - centre)
-        if p_cam[2] <= 1e-6:
+        x, y, z = (np.asarray(point_world, dtype=np.float64) - centre) @ rot  # camera frame
+        if z <= 1e-6:
             return None
-        return self.true_intrinsics(camera).project(p_cam)
+        k = self._intrinsics[camera]
+        return np.array([k.fx * x / z + k.cx, k.fy * y / z + k.cy])
 
     def ground_truth(self) -> dict:
         """Everything a policy must not see: joint, rotor and output angles, camera poses."""
@@ -327,11 +330,6 @@ class SimHead(Head):
         return out
 
     # ---- internals ------------------------------------------------------------------------
-    def _faces(self, camera: str) -> bool:
-        """Whether the target's printed side faces the camera (a detector sees nothing else)."""
-        _, centre = self._pose(camera)
-        return float(np.dot(self.scene.target_normal, centre - self.scene.target_position)) > 0
-
     def _apply_due_commands(self) -> None:
         """Commands due by now reach their servos (new pulses, new potentiometer draws)."""
         if not self._pending:
@@ -343,7 +341,7 @@ class SimHead(Head):
             else:
                 keep.append((due, mask, values))
         self._pending = keep
-        self._electronics.set_pulse(np.radians(pulse_quantised_deg(self._applied)))
+        self._electronics.set_pulse(pulse_quantised_rad(self._applied))
 
     def _update_head_joints(self) -> None:
         joints = self._linkage.joints_deg(np.degrees(self._servo_out_rad))
