@@ -1,13 +1,17 @@
-"""Environment throughput beside its floors, measured in the same run.
+"""Environment throughput beside its floors, measured side by side in the same run.
 
 Floors: bare `mj_step` for the same simulated time (features mode), plus a bare reused
 `mujoco.Renderer` drawing the same frames (pixels mode). The ratio env time / floor time is the
-overhead the environment adds; absolute rates on a shared 2-core machine are noisy.
+overhead the environment adds. This machine's speed drifts from second to second, so each mode
+runs in short rounds, each round's env work followed at once by its floor work, and the report
+gives the median round.
 """
 
 from __future__ import annotations
 
+import os
 import platform
+import statistics
 import time
 
 import gymnasium as gym
@@ -16,100 +20,129 @@ import numpy as np
 
 import dijit_gym  # noqa: F401  (registers the ids)
 from dijit_gym.sim.render import HEAD_BODY_GROUP
+from dijit_gym.sim.tick_loop import c_kernel_available
+
+TARGETS = {"features_overhead_ratio_max": 1.5, "pixels_env_steps_per_s_min": 400}
 
 
-def _run_env(obs_mode: str, seconds: float, seed: int = 0) -> dict:
-    env = gym.make("Dijit/Fixation-v0", obs_mode=obs_mode, build=1)
-    head = env.unwrapped.head
-    env.reset(seed=seed)
-    # Random saccades, drawn beforehand: the policy's time is not the environment's.
-    actions = np.random.default_rng(seed).uniform(-1, 1, (4096, *env.action_space.shape)).astype(np.float32)
-    for i in range(20):  # warm up: renderer creation, caches
-        _, _, term, trunc, _ = env.step(actions[i])
-        if term or trunc:
-            env.reset()
-    ticks0 = head.state.tick  # unseeded resets keep the head's clock running
-    resets = steps = 0
-    start = time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        _, _, term, trunc, _ = env.step(actions[steps % len(actions)])
-        steps += 1
-        if term or trunc:
-            env.reset()
-            resets += 1
-    elapsed = time.perf_counter() - start
-    # Every observation (after each step and each reset) renders both eyes in pixels mode.
-    frames = 2 * (steps + resets) if obs_mode != "features" else 0
-    model = head.model
-    ticks = head.state.tick - ticks0
-    env.close()
+class _EnvRunner:
+    """One env taking random saccades (drawn beforehand: the policy's time is not the env's)."""
+
+    def __init__(self, obs_mode: str, seed: int = 0):
+        self.env = gym.make("Dijit/Fixation-v0", obs_mode=obs_mode, build=1)
+        self.head = self.env.unwrapped.head
+        self.pixels = obs_mode != "features"
+        self.env.reset(seed=seed)
+        self.actions = np.random.default_rng(seed).uniform(-1, 1, (4096, *self.env.action_space.shape))
+        self.actions = self.actions.astype(np.float32)
+        self.steps = 0
+        self.run(0.2)  # warm up: renderer creation, caches
+
+    def run(self, seconds: float) -> dict:
+        env, ticks0 = self.env, self.head.state.tick  # unseeded resets keep the head's clock running
+        steps = resets = 0
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            _, _, term, trunc, _ = env.step(self.actions[self.steps % len(self.actions)])
+            self.steps += 1
+            steps += 1
+            if term or trunc:
+                env.reset()
+                resets += 1
+        elapsed = time.perf_counter() - start
+        # Every observation (after each step and each reset) renders both eyes in pixels mode.
+        frames = 2 * (steps + resets) if self.pixels else 0
+        return {
+            "steps": steps,
+            "resets": resets,
+            "ticks": self.head.state.tick - ticks0,
+            "frames": frames,
+            "s": elapsed,
+        }
+
+    def close(self) -> None:
+        self.env.close()
+
+
+class _Floors:
+    """Bare MuJoCo doing the same physics and drawing the same frames, with nothing around it."""
+
+    def __init__(self, model: mujoco.MjModel, size=(84, 84)):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.data.ctrl[:] = 0.3
+        self.substeps = round(1 / 60 / model.opt.timestep)
+        self._renderer = None
+        self._size = size
+
+    def physics(self, ticks: int) -> float:
+        data, start = self.data, time.perf_counter()
+        for i in range(ticks):
+            if i % 20 == 0:
+                data.ctrl[:] = -data.ctrl  # keep the servos moving, as saccades do
+            mujoco.mj_step(self.model, data, nstep=self.substeps)
+        return time.perf_counter() - start
+
+    def render(self, frames: int) -> float:
+        if self._renderer is None:
+            mujoco.mj_forward(self.model, self.data)
+            self._renderer = mujoco.Renderer(self.model, height=self._size[1], width=self._size[0])
+            self._option = mujoco.MjvOption()
+            self._option.geomgroup[HEAD_BODY_GROUP] = 0  # the eye views leave out the head's own body too
+            self._renderer.update_scene(self.data, camera="left", scene_option=self._option)
+            self._renderer.render()
+        renderer, start = self._renderer, time.perf_counter()
+        for i in range(frames):
+            renderer.update_scene(self.data, camera="left" if i % 2 == 0 else "right", scene_option=self._option)
+            renderer.render()
+        return time.perf_counter() - start
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+
+
+def _measure(obs_mode: str, seconds: float, rounds: int) -> dict:
+    runner = _EnvRunner(obs_mode)
+    floors = _Floors(runner.head.model)
+    per_round = []
+    for _ in range(rounds):
+        run = runner.run(seconds / rounds)
+        physics = floors.physics(run["ticks"])
+        render = floors.render(run["frames"]) if run["frames"] else 0.0
+        per_round.append({**run, "physics_s": physics, "render_s": render, "ratio": run["s"] / (physics + render)})
+    runner.close()
+    floors.close()
+    median = sorted(per_round, key=lambda r: r["ratio"])[len(per_round) // 2]
+    steps, env_s = sum(r["steps"] for r in per_round), sum(r["s"] for r in per_round)
+    floor_s = sum(r["physics_s"] + r["render_s"] for r in per_round)
     return {
+        "env_steps_per_s": steps / env_s,
+        "floor_steps_per_s": steps / floor_s,
+        "overhead_ratio": median["ratio"],
+        "overhead_ratio_rounds": [round(r["ratio"], 3) for r in per_round],
+        "env_steps_per_s_median_round": statistics.median(r["steps"] / r["s"] for r in per_round),
+        "ticks_per_step": sum(r["ticks"] for r in per_round) / steps,
+        "frames_per_step": sum(r["frames"] for r in per_round) / steps,
+        "physics_floor_s": sum(r["physics_s"] for r in per_round),
+        "render_floor_s": sum(r["render_s"] for r in per_round),
+        "env_s": env_s,
         "steps": steps,
-        "resets": resets,
-        "ticks": ticks,
-        "frames": frames,
-        "seconds": elapsed,
-        "model": model,
+        "resets": sum(r["resets"] for r in per_round),
     }
 
 
-def _physics_floor(model: mujoco.MjModel, ticks: int) -> float:
-    data = mujoco.MjData(model)
-    substeps = round(1 / 60 / model.opt.timestep)
-    data.ctrl[:] = 0.3
-    start = time.perf_counter()
-    for i in range(ticks):
-        if i % 20 == 0:
-            data.ctrl[:] = -data.ctrl  # keep the servos moving, as saccades do
-        mujoco.mj_step(model, data, nstep=substeps)
-    return time.perf_counter() - start
-
-
-def _render_floor(model: mujoco.MjModel, frames: int, size=(84, 84)) -> float:
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    renderer = mujoco.Renderer(model, height=size[1], width=size[0])
-    option = mujoco.MjvOption()
-    option.geomgroup[HEAD_BODY_GROUP] = 0  # the eye views leave out the head's own body too
-    renderer.update_scene(data, camera="left", scene_option=option)
-    renderer.render()
-    start = time.perf_counter()
-    for i in range(frames):
-        renderer.update_scene(data, camera="left" if i % 2 == 0 else "right", scene_option=option)
-        renderer.render()
-    elapsed = time.perf_counter() - start
-    renderer.close()
-    return elapsed
-
-
-def run_env_benchmark(seconds: float = 3.0) -> dict:
+def run_env_benchmark(seconds: float = 3.0, rounds: int = 7) -> dict:
     """Env steps per second in features and pixels modes, each beside its floor."""
     out = {
-        "machine": {
-            "cpu_count": __import__("os").cpu_count(),
-            "python": platform.python_version(),
-            "mujoco": mujoco.__version__,
-        }
+        "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
+        "tick_loop": "c" if c_kernel_available() and os.environ.get("DIJIT_TICK_LOOP") != "python" else "python",
     }
     for mode in ("features", "pixels"):
-        run = _run_env(mode, seconds)
-        physics = _physics_floor(run["model"], run["ticks"])
-        render = _render_floor(run["model"], run["frames"]) if run["frames"] else 0.0
-        floor = physics + render
-        out[mode] = {
-            "env_steps_per_s": run["steps"] / run["seconds"],
-            "floor_steps_per_s": run["steps"] / floor,
-            "overhead_ratio": run["seconds"] / floor,
-            "ticks_per_step": run["ticks"] / run["steps"],
-            "physics_floor_s": physics,
-            "render_floor_s": render,
-            "env_s": run["seconds"],
-            "steps": run["steps"],
-            "resets": run["resets"],
-        }
-    out["targets"] = {"features_overhead_ratio_max": 1.5, "pixels_env_steps_per_s_min": 400}
+        out[mode] = _measure(mode, seconds, rounds)
+    out["targets"] = TARGETS
     out["pass"] = {
-        "features_overhead": out["features"]["overhead_ratio"] <= 1.5,
-        "pixels_rate": out["pixels"]["env_steps_per_s"] >= 400,
+        "features_overhead": out["features"]["overhead_ratio"] <= TARGETS["features_overhead_ratio_max"],
+        "pixels_rate": out["pixels"]["env_steps_per_s_median_round"] >= TARGETS["pixels_env_steps_per_s_min"],
     }
     return out

@@ -29,27 +29,28 @@ class MotorActionMapping:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.mode!r}")
         if not self.max_delta_deg > 0:
             raise ValueError(f"max_delta_deg must be positive, got {self.max_delta_deg!r}")
+        idx = np.array(self.motors, dtype=np.intp)
+        lo, hi = MOTOR_LO[idx].astype(float), MOTOR_HI[idx].astype(float)
+        object.__setattr__(self, "_idx", idx)
+        object.__setattr__(self, "_range_centre", (lo + hi) / 2)
+        object.__setattr__(
+            self, "_scale", (hi - lo) / 2 if self.mode == "absolute" else np.full(len(idx), float(self.max_delta_deg))
+        )
 
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(MOTOR_NAMES[i] for i in self.motors)
 
-    def _centre_and_scale(self, current: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        idx = list(self.motors)
-        if self.mode == "absolute":
-            lo, hi = MOTOR_LO[idx].astype(float), MOTOR_HI[idx].astype(float)
-            return (lo + hi) / 2, (hi - lo) / 2
-        return current[idx].astype(float), np.full(len(idx), float(self.max_delta_deg))
+    def _centre(self, current: np.ndarray) -> np.ndarray:
+        return self._range_centre if self.mode == "absolute" else current[self._idx].astype(float)
 
     def to_motor_values(self, action: np.ndarray, current: np.ndarray) -> np.ndarray:
         """Action (already validated, in [-1, 1]) -> full 9-motor integer command."""
-        centre, scale = self._centre_and_scale(current)
-        out = np.asarray(current, dtype=np.int64).copy()
-        out[list(self.motors)] = np.rint(centre + scale * np.asarray(action, dtype=float)).astype(np.int64)
+        out = np.array(current, dtype=np.int64)
+        out[self._idx] = np.rint(self._centre(current) + self._scale * action)
         return np.minimum(np.maximum(out, MOTOR_LO), MOTOR_HI)
 
     def to_action(self, values: np.ndarray, current: np.ndarray) -> np.ndarray:
         """The action that commands `values` (9 motors), clipped to [-1, 1]."""
-        centre, scale = self._centre_and_scale(current)
-        a = (np.asarray(values, dtype=float)[list(self.motors)] - centre) / scale
+        a = (np.asarray(values, dtype=float)[self._idx] - self._centre(current)) / self._scale
         return np.clip(a, -1.0, 1.0).astype(np.float32)

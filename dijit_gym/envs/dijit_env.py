@@ -358,6 +358,12 @@ class DijitEnv(gym.Env):
         reach = (spec["amplitude_deg"] if "amplitude_deg" in spec else hi) + 2.0  # 2 deg: sphere vs plane
         if math.hypot(max(abs(gaze_pan) - region_pan, 0.0), max(abs(gaze_tilt) - region_tilt, 0.0)) > reach:
             return None  # the gaze is too far out for any candidate to land inside the region
+        # Eyes whose axes diverge by more than twice the bin (plus the most vergence a target at the
+        # near depth asks for) cannot both land within it: each is off by half the divergence.
+        divergence = math.degrees(math.acos(min(1.0, float(rot_l[:, 2] @ rot_r[:, 2]))))
+        max_vergence = 2 * math.degrees(math.atan(float(np.linalg.norm(centre_l - centre_r)) / 2 / depth_lo))
+        if "amplitude_deg" not in spec and divergence > 2 * hi + max_vergence + 2.0:
+            return None
         for u_amp, u_dir, u_depth in rng.random((tries, 3)).tolist():
             amp = spec["amplitude_deg"] if "amplitude_deg" in spec else amp_lo + u_amp * (hi - amp_lo)
             direction = spec["direction_deg"] if "direction_deg" in spec else 360.0 * u_dir
@@ -398,13 +404,7 @@ class DijitEnv(gym.Env):
         sim = self._sim()
         if sim is None:
             return {}
-        truth = sim.ground_truth()
-        return {
-            "joint_deg": truth["joint_deg"],
-            "servo_output_deg": truth["servo_output_deg"],
-            "target_position": truth["target_position"],
-            "build_id": truth["build_id"],
-        }
+        return sim.ground_truth(cameras=False)
 
     def _step_free(self, action):
         if not isinstance(action, dict) or set(action) != {"motors", "optics"}:
@@ -445,13 +445,16 @@ def _check_choice(name: str, value, allowed: tuple) -> None:
 
 
 def _check_box_action(action, space: spaces.Box) -> tuple[np.ndarray, bool]:
+    """The action as float64 in [-1, 1] (every action Box here spans that), and whether it was clipped."""
     try:
         arr = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError(f"action must be numbers of shape {space.shape}, got {action!r}") from None
     if arr.shape != space.shape:
         raise ValueError(f"action must have shape {space.shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    top, bottom = float(arr.max()), float(arr.min())
+    if not (math.isfinite(top) and math.isfinite(bottom)):
         raise ValueError(f"action must be finite, got {arr}")
-    clipped = np.minimum(np.maximum(arr, space.low), space.high)
-    return clipped, bool((clipped != arr).any())
+    if -1.0 <= bottom and top <= 1.0:
+        return arr, False
+    return np.minimum(np.maximum(arr, -1.0), 1.0), True

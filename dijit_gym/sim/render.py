@@ -1,35 +1,63 @@
-"""Both eyes in one offscreen pass: two viewports side by side, one read-back.
+"""Both eyes in one offscreen pass: MuJoCo's side-by-side stereo mode, one read-back.
 
-On a software renderer (Mesa llvmpipe through EGL) a frame's cost is mostly fixed per draw and per
-read-back, so the two cameras share one framebuffer and one `mjr_readPixels`. The head's own body
-(geom group 2) is left out of the eye views: no camera can see it, and drawing it would double the
-cost. RGB and depth come from the same pass. No multisampling: it doubles the cost, and marker
-centres are found within 0.1 px (median) of their projection without it (tests/test_model.py).
+On a software renderer (Mesa llvmpipe through EGL) a frame's cost is mostly fixed per pass and
+per read-back, so the two cameras share one framebuffer, one `mjr_render` (stereo side by side:
+the left half from one camera, the right half from the other) and one `mjr_readPixels`. The
+head's own body (geom group 2) is left out of the eye views: no camera can see it, and drawing it
+would double the cost. RGB and depth come from the same pass. No multisampling: it doubles the
+cost, and marker centres are found within 0.1 px (median) of their projection without it
+(tests/test_model.py). The scene's headlight is ambient only: in stereo mode a directional
+headlight would follow the first camera and light both halves (tests/test_render.py checks each
+half against MuJoCo's own Renderer for that camera).
+
+llvmpipe rasterises in worker threads by default; for small frames the hand-over costs more
+than it saves (84x84 pairs: about 1.4x slower on 2 cores; 640x432: about 10 % faster), so when a
+process's first renderer draws small frames it asks Mesa to draw in the calling thread
+(LP_NUM_THREADS=0), unless LP_NUM_THREADS is already set. Mesa reads the variable once, at the
+first GL context; other drivers ignore it.
 """
 
 from __future__ import annotations
+
+import os
 
 import mujoco
 import numpy as np
 
 HEAD_BODY_GROUP = 2
+_GL_CAMERA_FIELDS = ("pos", "forward", "up", "frustum_center", "frustum_width", "frustum_bottom", "frustum_top")
+_GL_CAMERA_FIELDS += ("frustum_near", "frustum_far", "orthographic")
+
+
+INLINE_RASTER_MAX_WIDTH = 160  # frames up to this wide (per eye) draw fastest without threads
+_FIRST_CONTEXT_MADE = False
+
+
+def _choose_rasterizer_threads(width: int) -> None:
+    """Before the process's first GL context: small frames draw in the calling thread."""
+    global _FIRST_CONTEXT_MADE
+    if not _FIRST_CONTEXT_MADE and width <= INLINE_RASTER_MAX_WIDTH:
+        os.environ.setdefault("LP_NUM_THREADS", "0")
+    _FIRST_CONTEXT_MADE = True
 
 
 class BinocularRenderer:
-    """Renders the named cameras of `model` at (width, height) each, in one GL context."""
+    """Renders two named cameras of `model` at (width, height) each, in one GL context."""
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int, cameras: tuple[str, ...]):
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, cameras: tuple[str, str]):
         from mujoco import gl_context
 
+        if len(cameras) != 2:
+            raise ValueError(f"BinocularRenderer renders exactly two cameras, got {cameras!r}")
         self._model = model
         self.width, self.height = int(width), int(height)
         self.cameras = tuple(cameras)
-        n = len(self.cameras)
         saved_samples = model.vis.quality.offsamples
         saved_size = (model.vis.global_.offwidth, model.vis.global_.offheight)
         model.vis.quality.offsamples = 0
-        model.vis.global_.offwidth = n * self.width  # exactly the two viewports: on a software
+        model.vis.global_.offwidth = 2 * self.width  # exactly the two halves: on a software
         model.vis.global_.offheight = self.height  # renderer every buffer pixel costs
+        _choose_rasterizer_threads(self.width)
         try:
             self._gl = gl_context.GLContext(model.vis.global_.offwidth, model.vis.global_.offheight)
             self._gl.make_current()
@@ -38,7 +66,8 @@ class BinocularRenderer:
             model.vis.quality.offsamples = saved_samples
             model.vis.global_.offwidth, model.vis.global_.offheight = saved_size
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
-        self._scenes = [mujoco.MjvScene(model, maxgeom=200) for _ in self.cameras]
+        self._scene = mujoco.MjvScene(model, maxgeom=200)
+        self._second_eye = mujoco.MjvScene(model, maxgeom=1)  # only its cameras are used
         self._option = mujoco.MjvOption()
         self._option.geomgroup[HEAD_BODY_GROUP] = 0
         self._perturb = mujoco.MjvPerturb()
@@ -48,21 +77,27 @@ class BinocularRenderer:
             cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
             cam.fixedcamid = model.camera(name).id
             self._cams.append(cam)
-        self._viewports = [mujoco.MjrRect(i * self.width, 0, self.width, self.height) for i in range(n)]
-        self._full = mujoco.MjrRect(0, 0, n * self.width, self.height)
-        self._rgb = np.empty((self.height, n * self.width, 3), np.uint8)
-        self._depth = np.empty((self.height, n * self.width), np.float32)
+        self._full = mujoco.MjrRect(0, 0, 2 * self.width, self.height)
+        self._rgb = np.empty((self.height, 2 * self.width, 3), np.uint8)
+        self._depth = np.empty((self.height, 2 * self.width), np.float32)
         extent = model.stat.extent
         self._near, self._far = model.vis.map.znear * extent, model.vis.map.zfar * extent
 
     def render(self, data: mujoco.MjData, depth: bool = False) -> dict[str, tuple[np.ndarray, np.ndarray | None]]:
         """{camera: (rgb HxWx3 uint8, depth HxW float32 metres or None)}, fresh arrays."""
         self._gl.make_current()
-        for scene, cam, viewport in zip(self._scenes, self._cams, self._viewports):
-            mujoco.mjv_updateScene(
-                self._model, data, self._option, self._perturb, cam, mujoco.mjtCatBit.mjCAT_ALL, scene
-            )
-            mujoco.mjr_render(viewport, scene, self._ctx)
+        scene = self._scene
+        mujoco.mjv_updateScene(
+            self._model, data, self._option, self._perturb, self._cams[0], mujoco.mjtCatBit.mjCAT_ALL, scene
+        )
+        mujoco.mjv_updateCamera(self._model, data, self._cams[1], self._second_eye)
+        # A fixed camera's two GL cameras sit +/- ipd/2 apart; the camera itself is their mean.
+        eyes = (mujoco.mjv_averageCamera(*scene.camera), mujoco.mjv_averageCamera(*self._second_eye.camera))
+        for gl_camera, eye in zip(scene.camera, eyes):
+            for field in _GL_CAMERA_FIELDS:
+                setattr(gl_camera, field, getattr(eye, field))
+        scene.stereo = mujoco.mjtStereo.mjSTEREO_SIDEBYSIDE
+        mujoco.mjr_render(self._full, scene, self._ctx)
         mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._full, self._ctx)
         rgb = self._rgb[::-1]
         metres = None

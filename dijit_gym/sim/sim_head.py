@@ -37,6 +37,8 @@ from dijit_gym.sim.tick_loop import ServoBank, make_tick_loop
 
 RIGHT_EYE_DELAY_S = 0.033  # paper: "The right camera starts moving 33 ms after the left camera"
 RIGHT_EYE_MOTORS = np.array([MOTOR_INDEX[n] for n in ("right_pan", "right_tilt", "right_roll")])
+_RIGHT_EYE = np.isin(np.arange(N_MOTORS), RIGHT_EYE_MOTORS)  # commanded second
+_FIRST = ~_RIGHT_EYE  # the left eye and the neck
 OPENCV_FROM_MUJOCO_CAM = np.diag([1.0, -1.0, -1.0])  # MuJoCo cameras look along -z with y up
 TARGET_DETECTORS = ("projection", "aruco")
 # Below this width the thin-lens blur of anything beyond 0.25 m stays under about a pixel, so
@@ -176,11 +178,9 @@ class SimHead(Head):
         """Queue targets; the right eye's reach its servos `right_eye_delay_s` later."""
         self._check_open()
         values = validate_motor_values(values)
-        self._command = values.copy()
-        now = np.ones(N_MOTORS, dtype=bool)
-        now[RIGHT_EYE_MOTORS] = False
-        self._pending.append((self._tick, now, values))
-        self._pending.append((self._tick + self._right_delay_ticks, ~now, values))
+        self._command = values
+        self._pending.append((self._tick, _FIRST, values))
+        self._pending.append((self._tick + self._right_delay_ticks, _RIGHT_EYE, values))
         return values.copy()
 
     def tick(self) -> HeadState:
@@ -308,23 +308,23 @@ class SimHead(Head):
     def project(self, camera: str, point_world) -> np.ndarray | None:
         """True pixel of a world point in `camera`, or None when it is behind the camera."""
         rot, centre = self._pose(check_camera(camera))
-        x, y, z = (np.asarray(point_world, dtype=np.float64) - centre) @ rot  # camera frame
+        x, y, z = ((np.asarray(point_world, dtype=np.float64) - centre) @ rot).tolist()  # camera frame
         if z <= 1e-6:
             return None
         k = self._intrinsics[camera]
         return np.array([k.fx * x / z + k.cx, k.fy * y / z + k.cy])
 
-    def ground_truth(self) -> dict:
-        """Everything a policy must not see: joint, rotor and output angles, camera poses."""
-        joints = np.degrees(self.data.qpos[self.index.head_qpos])
+    def ground_truth(self, cameras: bool = True) -> dict:
+        """Everything a policy must not see: joint, rotor and output angles, the target's
+        position, and (with `cameras`) each camera's pose and true intrinsics."""
         out = {
-            "joint_deg": joints.copy(),
-            "servo_shaft_deg": np.degrees(self.data.qpos[self.index.servo_qpos]).copy(),
+            "joint_deg": np.degrees(self.data.qpos[self.index.head_qpos]),
+            "servo_shaft_deg": np.degrees(self._shaft),
             "servo_output_deg": np.degrees(self._servo_out_rad),
             "target_position": self.scene.target_position,
             "build_id": self.build_id,
         }
-        for cam in CAMERAS:
+        for cam in CAMERAS if cameras else ():
             rot, centre = self.camera_pose(cam)
             out[cam] = {"R_world_cam": rot, "position": centre, "intrinsics": self.true_intrinsics(cam)}
         return out
@@ -337,7 +337,7 @@ class SimHead(Head):
         keep = []
         for due, mask, values in self._pending:
             if due <= self._tick:
-                self._applied[mask] = values[mask]
+                np.copyto(self._applied, values, where=mask)
             else:
                 keep.append((due, mask, values))
         self._pending = keep

@@ -9,7 +9,9 @@ costs 20-50x (shared/MEASURED.md).
   <visual>
     <global offwidth="1280" offheight="960"/>
     <quality shadowsize="0"/>
-    <headlight ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
+    <!-- ambient only: a camera-borne diffuse light would make one eye's shading depend on the
+         other's pose in the one-pass stereo render (sim/render.py); "fill" stands in for it -->
+    <headlight ambient="0.35 0.35 0.35" diffuse="0 0 0" specular="0 0 0"/>
   </visual>
   <asset>
     <texture name="board" type="2d" file="charuco_board.png"/>
@@ -23,6 +25,8 @@ costs 20-50x (shared/MEASURED.md).
   <worldbody>
     <light name="key" pos="0.4 0.6 1.2" dir="0.3 -0.3 -1" directional="true" castshadow="false"
            diffuse="0.4 0.4 0.4"/>
+    <light name="fill" pos="-1 0 0.3" dir="1 0 0" directional="true" castshadow="false"
+           diffuse="0.45 0.45 0.45" specular="0 0 0"/>
     <!-- plane normals (+z local) face the head; local +x is the image's right-to-left... see markers.py -->
     <body name="board" mocap="true" pos="0.795 0 0.25" zaxis="-1 0 0">
       <geom name="board" type="plane" size="0.36 0.27 0.36" material="board" contype="0" conaffinity="0"/>
