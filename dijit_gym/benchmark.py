@@ -2,9 +2,10 @@
 
 Floors: bare `mj_step` for the same simulated time (features mode), plus a bare reused
 `mujoco.Renderer` drawing the same frames (pixels mode). The ratio env time / floor time is the
-overhead the environment adds. This machine's speed drifts from second to second, so each mode
-runs in short rounds, each round's env work followed at once by its floor work, and the report
-gives the median round.
+overhead the environment adds. This machine's speed drifts within a second, so the floor work is
+interleaved with the env's: in features mode each env step is followed at once by the floor
+physics for the ticks it simulated; in pixels mode (where switching GL contexts every step would
+slow both) env and floor alternate in short rounds. Reported: totals and the median round.
 """
 
 from __future__ import annotations
@@ -38,27 +39,32 @@ class _EnvRunner:
         self.steps = 0
         self.run(0.2)  # warm up: renderer creation, caches
 
-    def run(self, seconds: float) -> dict:
-        env, ticks0 = self.env, self.head.state.tick  # unseeded resets keep the head's clock running
-        steps = resets = 0
+    def step(self) -> tuple[float, int, int]:
+        """One step (and the reset that follows an episode's end): seconds, ticks, frames."""
+        ticks0 = self.head.state.tick  # unseeded resets keep the head's clock running
         start = time.perf_counter()
-        while time.perf_counter() - start < seconds:
-            _, _, term, trunc, _ = env.step(self.actions[self.steps % len(self.actions)])
-            self.steps += 1
-            steps += 1
-            if term or trunc:
-                env.reset()
-                resets += 1
+        _, _, term, trunc, _ = self.env.step(self.actions[self.steps % len(self.actions)])
+        observations = 1
+        if term or trunc:
+            self.env.reset()
+            observations += 1
         elapsed = time.perf_counter() - start
+        self.steps += 1
         # Every observation (after each step and each reset) renders both eyes in pixels mode.
-        frames = 2 * (steps + resets) if self.pixels else 0
-        return {
-            "steps": steps,
-            "resets": resets,
-            "ticks": self.head.state.tick - ticks0,
-            "frames": frames,
-            "s": elapsed,
-        }
+        return elapsed, self.head.state.tick - ticks0, 2 * observations if self.pixels else 0
+
+    def run(self, seconds: float, after_each_step=None) -> dict:
+        """Steps for `seconds` of env time; `after_each_step(ticks, frames)` returns floor seconds."""
+        total = {"steps": 0, "ticks": 0, "frames": 0, "s": 0.0, "floor_s": 0.0}
+        while total["s"] < seconds:
+            elapsed, ticks, frames = self.step()
+            total["steps"] += 1
+            total["ticks"] += ticks
+            total["frames"] += frames
+            total["s"] += elapsed
+            if after_each_step is not None:
+                total["floor_s"] += after_each_step(ticks, frames)
+        return total
 
     def close(self) -> None:
         self.env.close()
@@ -107,28 +113,31 @@ def _measure(obs_mode: str, seconds: float, rounds: int) -> dict:
     floors = _Floors(runner.head.model)
     per_round = []
     for _ in range(rounds):
-        run = runner.run(seconds / rounds)
-        physics = floors.physics(run["ticks"])
-        render = floors.render(run["frames"]) if run["frames"] else 0.0
-        per_round.append({**run, "physics_s": physics, "render_s": render, "ratio": run["s"] / (physics + render)})
+        if runner.pixels:
+            run = runner.run(seconds / rounds)
+            run["physics_s"], run["render_s"] = floors.physics(run["ticks"]), floors.render(run["frames"])
+        else:
+            run = runner.run(seconds / rounds, after_each_step=lambda ticks, _frames: floors.physics(ticks))
+            run["physics_s"], run["render_s"] = run["floor_s"], 0.0
+        run["ratio"] = run["s"] / (run["physics_s"] + run["render_s"])
+        per_round.append(run)
     runner.close()
     floors.close()
-    median = sorted(per_round, key=lambda r: r["ratio"])[len(per_round) // 2]
     steps, env_s = sum(r["steps"] for r in per_round), sum(r["s"] for r in per_round)
-    floor_s = sum(r["physics_s"] + r["render_s"] for r in per_round)
+    physics_s, render_s = sum(r["physics_s"] for r in per_round), sum(r["render_s"] for r in per_round)
     return {
         "env_steps_per_s": steps / env_s,
-        "floor_steps_per_s": steps / floor_s,
-        "overhead_ratio": median["ratio"],
+        "floor_steps_per_s": steps / (physics_s + render_s),
+        "overhead_ratio": env_s / (physics_s + render_s),
+        "overhead_ratio_median_round": statistics.median(r["ratio"] for r in per_round),
         "overhead_ratio_rounds": [round(r["ratio"], 3) for r in per_round],
         "env_steps_per_s_median_round": statistics.median(r["steps"] / r["s"] for r in per_round),
         "ticks_per_step": sum(r["ticks"] for r in per_round) / steps,
         "frames_per_step": sum(r["frames"] for r in per_round) / steps,
-        "physics_floor_s": sum(r["physics_s"] for r in per_round),
-        "render_floor_s": sum(r["render_s"] for r in per_round),
+        "physics_floor_s": physics_s,
+        "render_floor_s": render_s,
         "env_s": env_s,
         "steps": steps,
-        "resets": sum(r["resets"] for r in per_round),
     }
 
 

@@ -351,9 +351,10 @@ class DijitEnv(gym.Env):
         amp_lo = max(0.0, lo - 3.0)
         depth_lo, depth_hi = self.targets.depth_m
         region_pan, region_tilt = self.targets.region_deg
-        (rot_l, centre_l), (rot_r, centre_r) = (sim.camera_pose(cam) for cam in CAMERAS)
+        (rot_l, centre_l), (rot_r, centre_r) = sim.camera_pose("left"), sim.camera_pose("right")
         basis = gaze_basis(rot_l[:, 2] + rot_r[:, 2], -(rot_l[:, 1] + rot_r[:, 1]))
-        eye, head_rot = (centre_l + centre_r) / 2, sim.head_rotation()
+        eye_x, eye_y, eye_z = ((centre_l + centre_r) / 2).tolist()
+        head_rot = sim.head_rotation().tolist()
         gaze_pan, gaze_tilt = head_frame_angles(basis[0], head_rot)
         reach = (spec["amplitude_deg"] if "amplitude_deg" in spec else hi) + 2.0  # 2 deg: sphere vs plane
         if math.hypot(max(abs(gaze_pan) - region_pan, 0.0), max(abs(gaze_tilt) - region_tilt, 0.0)) > reach:
@@ -361,24 +362,23 @@ class DijitEnv(gym.Env):
         # Eyes whose axes diverge by more than twice the bin (plus the most vergence a target at the
         # near depth asks for) cannot both land within it: each is off by half the divergence.
         divergence = math.degrees(math.acos(min(1.0, float(rot_l[:, 2] @ rot_r[:, 2]))))
-        max_vergence = 2 * math.degrees(math.atan(float(np.linalg.norm(centre_l - centre_r)) / 2 / depth_lo))
+        max_vergence = 2 * math.degrees(math.atan(math.dist(centre_l.tolist(), centre_r.tolist()) / 2 / depth_lo))
         if "amplitude_deg" not in spec and divergence > 2 * hi + max_vergence + 2.0:
             return None
+        intrinsics = [self.head.intrinsics(cam) for cam in CAMERAS]
         for u_amp, u_dir, u_depth in rng.random((tries, 3)).tolist():
             amp = spec["amplitude_deg"] if "amplitude_deg" in spec else amp_lo + u_amp * (hi - amp_lo)
             direction = spec["direction_deg"] if "direction_deg" in spec else 360.0 * u_dir
-            depth = spec["depth_m"] if "depth_m" in spec else depth_lo + u_depth * (depth_hi - depth_lo)
+            depth = float(spec["depth_m"] if "depth_m" in spec else depth_lo + u_depth * (depth_hi - depth_lo))
             ray = rotate_towards(basis, float(amp), float(direction))
             pan, tilt = head_frame_angles(ray, head_rot)
             if abs(pan) > region_pan or abs(tilt) > region_tilt:
                 continue
-            position = eye + float(depth) * ray
+            position = np.array([eye_x + depth * ray[0], eye_y + depth * ray[1], eye_z + depth * ray[2]])
             amplitudes = []
-            for cam in CAMERAS:
+            for cam, k in zip(CAMERAS, intrinsics):
                 pixel = sim.project(cam, position)
-                k = self.head.intrinsics(cam)
-                margin = 0.06 * k.width
-                if pixel is None or not k.in_image(pixel, margin=margin):
+                if pixel is None or not k.in_image(pixel, margin=0.06 * k.width):
                     break
                 amplitudes.append(angle_from_center(k, pixel).total_deg)
             else:

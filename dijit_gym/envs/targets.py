@@ -6,7 +6,9 @@ The paper placed its ArUco marker so that 58 % of saccades were within 6 deg of 
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -39,7 +41,8 @@ class TargetDistribution:
 
     def sample_bin(self, rng: np.random.Generator) -> tuple[float, float]:
         """An amplitude bin (lo, hi) in deg, drawn with the bins' probabilities."""
-        i = min(int(np.searchsorted(np.cumsum(self.bin_probs), rng.random(), side="right")), len(self.bins_deg) - 1)
+        cumulative = tuple(itertools.accumulate(self.bin_probs))
+        i = min(bisect.bisect_right(cumulative, rng.random()), len(self.bins_deg) - 1)
         lo, hi = self.bins_deg[i]
         return float(lo), float(hi)
 
@@ -53,25 +56,37 @@ def amplitude_bin(amplitude_deg: float) -> str:
     return BIN_LABELS[0] if a < PAPER_BINS_DEG[1][0] else BIN_LABELS[1] if a < PAPER_BINS_DEG[2][0] else BIN_LABELS[2]
 
 
-def gaze_basis(forward: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """Rows: unit forward, right and up vectors of a gaze (up made orthogonal to forward)."""
-    f = np.asarray(forward, dtype=np.float64)
-    f = f / math.sqrt(float(f @ f))
-    u = np.asarray(up, dtype=np.float64)
-    u = u - float(u @ f) * f
-    u = u / math.sqrt(float(u @ u))
-    right = np.array([f[1] * u[2] - f[2] * u[1], f[2] * u[0] - f[0] * u[2], f[0] * u[1] - f[1] * u[0]])
-    return np.stack([f, right, u])
+def gaze_basis(forward, up) -> tuple[tuple[float, float, float], ...]:
+    """Unit forward, right and up vectors of a gaze (up made orthogonal to forward), as tuples.
+    (Plain floats here and below: target sampling calls these for every candidate.)"""
+    fx, fy, fz = (float(v) for v in forward)
+    n = math.sqrt(fx * fx + fy * fy + fz * fz)
+    fx, fy, fz = fx / n, fy / n, fz / n
+    ux, uy, uz = (float(v) for v in up)
+    along = ux * fx + uy * fy + uz * fz
+    ux, uy, uz = ux - along * fx, uy - along * fy, uz - along * fz
+    n = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / n, uy / n, uz / n
+    right = (fy * uz - fz * uy, fz * ux - fx * uz, fx * uy - fy * ux)
+    return (fx, fy, fz), right, (ux, uy, uz)
 
 
-def rotate_towards(basis: np.ndarray, amplitude_deg: float, direction_deg: float) -> np.ndarray:
+def rotate_towards(basis, amplitude_deg: float, direction_deg: float) -> tuple[float, float, float]:
     """The unit direction `amplitude_deg` away from the basis' forward vector, towards image
     direction `direction_deg` (0 = image right, 90 = image up)."""
+    (fx, fy, fz), (rx, ry, rz), (ux, uy, uz) = basis
     a, d = math.radians(amplitude_deg), math.radians(direction_deg)
-    return np.array([math.cos(a), math.sin(a) * math.cos(d), math.sin(a) * math.sin(d)]) @ basis
+    c, s = math.cos(a), math.sin(a)
+    sr, su = s * math.cos(d), s * math.sin(d)
+    return (c * fx + sr * rx + su * ux, c * fy + sr * ry + su * uy, c * fz + sr * rz + su * uz)
 
 
-def head_frame_angles(direction_world: np.ndarray, head_rot: np.ndarray) -> tuple[float, float]:
-    """(pan, tilt) in degrees of a world direction in the head's frame (x fwd, y left, z up)."""
-    x, y, z = direction_world @ head_rot
+def head_frame_angles(direction_world, head_rot) -> tuple[float, float]:
+    """(pan, tilt) in degrees of a world direction in the head's frame (x fwd, y left, z up).
+    head_rot: world-from-head rotation, a 3x3 array or nested lists."""
+    rows = head_rot.tolist() if isinstance(head_rot, np.ndarray) else head_rot
+    dx, dy, dz = (float(v) for v in direction_world)
+    x = dx * rows[0][0] + dy * rows[1][0] + dz * rows[2][0]
+    y = dx * rows[0][1] + dy * rows[1][1] + dz * rows[2][1]
+    z = dx * rows[0][2] + dy * rows[1][2] + dz * rows[2][2]
     return math.degrees(math.atan2(y, x)), math.degrees(math.atan2(z, math.hypot(x, y)))

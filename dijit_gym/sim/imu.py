@@ -136,8 +136,8 @@ class ImuModel:
             b, white = self.bias_rad.tolist(), self.white_rad
             err = (b[0] + white * n[0], b[1] + white * n[1], b[2] + white * n[2])
             q = _quat_mul(_quat_from_rotvec(err), q)
-            sign = 1.0 if q[0] >= 0.0 else -1.0
-            q = tuple(round(sign * v / Q14) * Q14 for v in q)
+            s = (1.0 if q[0] >= 0.0 else -1.0) / Q14  # one hemisphere, then Q14 fixed point
+            q = (round(s * q[0]) * Q14, round(s * q[1]) * Q14, round(s * q[2]) * Q14, round(s * q[3]) * Q14)
         self._t_last = time_s
         self._quat = q
         return _euler_deg(q)

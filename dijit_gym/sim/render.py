@@ -102,7 +102,7 @@ class BinocularRenderer:
         rgb = self._rgb[::-1]
         metres = None
         if depth:
-            # This context keeps OpenGL's standard depth range (checked in tests against
+            # This context keeps OpenGL's standard depth range (tests/test_render.py checks it against
             # mujoco.Renderer): window depth z maps to near * far / (far - z (far - near)).
             # float32 is enough: 3e-4 relative error at the far plane, far less up close.
             z = self._depth[::-1]

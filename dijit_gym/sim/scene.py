@@ -6,6 +6,8 @@ hidden objects are parked far below the floor, out of every camera's view.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -28,18 +30,20 @@ class SimScene:
     def eye_midpoint(self) -> np.ndarray:
         """Midpoint of the two cameras' optical centres (the cyclopean eye), world frame."""
         mujoco.mj_camlight(self._model, self._data)
-        cams = list(self._index.cameras.values())
-        return self._data.cam_xpos[cams].mean(axis=0).copy()
+        left, right = self._index.cameras.values()
+        cam_xpos = self._data.cam_xpos
+        return (cam_xpos[left] + cam_xpos[right]) / 2
 
     def _place(self, mocap_id: int, position, facing) -> None:
         position = np.asarray(position, dtype=np.float64)
         if position.shape != (3,) or not np.all(np.isfinite(position)):
             raise ValueError(f"position must be 3 finite numbers (x, y, z metres), got {position!r}")
         normal = np.asarray(facing, dtype=np.float64) - position
-        if np.linalg.norm(normal) < 1e-6:
+        length = math.sqrt(float(normal @ normal))
+        if length < 1e-6:
             raise ValueError("an object cannot face the point it stands on")
         quat = np.zeros(4)
-        mujoco.mju_quatZ2Vec(quat, normal / np.linalg.norm(normal))
+        mujoco.mju_quatZ2Vec(quat, normal / length)
         self._data.mocap_pos[mocap_id] = position
         self._data.mocap_quat[mocap_id] = quat
         mujoco.mj_kinematics(self._model, self._data)
@@ -81,6 +85,5 @@ class SimScene:
 
     @property
     def target_normal(self) -> np.ndarray:
-        mat = np.zeros(9)
-        mujoco.mju_quat2Mat(mat, self._data.mocap_quat[self._index.target_mocap])
-        return mat.reshape(3, 3)[:, 2].copy()
+        w, x, y, z = self._data.mocap_quat[self._index.target_mocap].tolist()
+        return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])  # the local z axis

@@ -345,8 +345,8 @@ class SimHead(Head):
 
     def _update_head_joints(self) -> None:
         joints = self._linkage.joints_deg(np.degrees(self._servo_out_rad))
-        joints = np.minimum(np.maximum(joints, self._head_lo), self._head_hi)  # mechanical stops
-        self.data.qpos[self.index.head_qpos] = np.radians(joints)
+        np.minimum(np.maximum(joints, self._head_lo, out=joints), self._head_hi, out=joints)  # mechanical stops
+        self.data.qpos[self.index.head_qpos] = np.radians(joints, out=joints)
         self.data.qvel[self.index.head_dof] = 0.0
         mujoco.mj_kinematics(self.model, self.data)
         self._poses = None
