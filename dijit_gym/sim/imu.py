@@ -93,10 +93,15 @@ class ImuModel:
 
     def reset(self) -> None:
         """Power-up: no bias, no time yet (the next read starts the clock)."""
-        self.bias_rad = np.zeros(3)  # world-frame rotation vector (x, y: tilt; z: heading)
+        self._bias = [0.0, 0.0, 0.0]  # world-frame rotation vector (x, y: tilt; z: heading)
         self._t0: float | None = None
         self._t_last: float | None = None
         self._quat = (1.0, 0.0, 0.0, 0.0)
+
+    @property
+    def bias_rad(self) -> np.ndarray:
+        """The orientation error's slow part now: a world-frame rotation vector (rad)."""
+        return np.array(self._bias)
 
     @property
     def last_quaternion(self) -> np.ndarray:
@@ -133,7 +138,7 @@ class ImuModel:
             n = self.rng.standard_normal(6).tolist()
             if self._t_last is not None:
                 self._advance_bias(time_s - self._t_last, n[3:])
-            b, white = self.bias_rad.tolist(), self.white_rad
+            b, white = self._bias, self.white_rad
             err = (b[0] + white * n[0], b[1] + white * n[1], b[2] + white * n[2])
             q = _quat_mul(_quat_from_rotvec(err), q)
             s = (1.0 if q[0] >= 0.0 else -1.0) / Q14  # one hemisphere, then Q14 fixed point
@@ -147,9 +152,10 @@ class ImuModel:
             return
         decay = math.exp(-dt / self.tilt_tau_s)  # Ornstein-Uhlenbeck: stationary spread tilt_rad
         spread = self.tilt_rad * math.sqrt(1.0 - decay * decay)
-        self.bias_rad[0] = self.bias_rad[0] * decay + spread * n[0]
-        self.bias_rad[1] = self.bias_rad[1] * decay + spread * n[1]
-        self.bias_rad[2] += self.yaw_walk_rad * math.sqrt(dt) * n[2]
+        b = self._bias
+        b[0] = b[0] * decay + spread * n[0]
+        b[1] = b[1] * decay + spread * n[1]
+        b[2] += self.yaw_walk_rad * math.sqrt(dt) * n[2]
 
 
 def _quat_from_rotvec(v) -> tuple[float, float, float, float]:

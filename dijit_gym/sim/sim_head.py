@@ -39,7 +39,8 @@ RIGHT_EYE_DELAY_S = 0.033  # paper: "The right camera starts moving 33 ms after 
 RIGHT_EYE_MOTORS = np.array([MOTOR_INDEX[n] for n in ("right_pan", "right_tilt", "right_roll")])
 _RIGHT_EYE = np.isin(np.arange(N_MOTORS), RIGHT_EYE_MOTORS)  # commanded second
 _FIRST = ~_RIGHT_EYE  # the left eye and the neck
-OPENCV_FROM_MUJOCO_CAM = np.diag([1.0, -1.0, -1.0])  # MuJoCo cameras look along -z with y up
+# MuJoCo cameras look along -z with y up: R_opencv = R_mujoco @ diag(1, -1, -1), a sign per column.
+OPENCV_FROM_MUJOCO_CAM = np.array([1.0, -1.0, -1.0])
 TARGET_DETECTORS = ("projection", "aruco")
 # Below this width the thin-lens blur of anything beyond 0.25 m stays under about a pixel, so
 # "auto" skips the depth pass that defocus needs.
@@ -283,8 +284,9 @@ class SimHead(Head):
         """Cached camera poses, recomputed only after the joints moved (not copies: read only)."""
         if self._poses is None:
             mujoco.mj_camlight(self.model, self.data)
+            xmat, xpos = self.data.cam_xmat, self.data.cam_xpos
             self._poses = {
-                cam: (self.data.cam_xmat[i].reshape(3, 3) @ OPENCV_FROM_MUJOCO_CAM, self.data.cam_xpos[i].copy())
+                cam: (xmat[i].reshape(3, 3) * OPENCV_FROM_MUJOCO_CAM, xpos[i].copy())
                 for cam, i in self.index.cameras.items()
             }
         return self._poses[camera]
@@ -353,7 +355,8 @@ class SimHead(Head):
 
     def _read_state(self) -> HeadState:
         t = self._tick / TICK_HZ
-        imu = np.array([self._imus[cam].read(self.data.xquat[self._imu_body[cam]], t) for cam in CAMERAS])
+        xquat = self.data.xquat
+        imu = np.array([self._imus[cam].read(xquat[self._imu_body[cam]], t) for cam in CAMERAS])
         return HeadState(
             time_s=t,
             tick=self._tick,
