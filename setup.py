@@ -11,7 +11,7 @@ setup(
         Extension(
             "dijit_gym.sim._tick_loop",
             sources=["dijit_gym/sim/_tick_loop.c"],
-            extra_compile_args=["-O2", "-fno-fast-math"],
+            extra_compile_args=["-O2", "-fno-fast-math", "-ffp-contract=off"],
             optional=True,
         )
     ]

@@ -5,7 +5,7 @@ import pytest
 
 from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_LO
 from dijit_gym.sim import SimHead
-from dijit_gym.sim.tick_loop import CTickLoop, ServoBank, c_kernel_available, make_tick_loop
+from dijit_gym.sim.tick_loop import CTickLoop, ServoBank, c_kernel_available
 
 needs_kernel = pytest.mark.skipif(not c_kernel_available(), reason="the C tick loop was not built")
 
@@ -59,10 +59,12 @@ def test_servo_bank_needs_contiguous_float64_arrays(nominal_head):
 @needs_kernel
 def test_settle_stops_early_once_still_and_runs_to_the_budget_otherwise():
     head = SimHead("nominal", imu_noise=False, tick_loop="c")
-    assert isinstance(head._run_ticks, CTickLoop)
-    loop = make_tick_loop(head._bank, "c")
-    assert loop(50, True, 2, np.radians(6.0)) == 2  # at rest: still at once
+    assert isinstance(head._loop, CTickLoop)
+    loop = head._loop
+    assert loop.run(50, True, 2, np.radians(6.0)) == 2  # at rest: still at once
+    head._bank.next_pulse[:], head._bank.next_pot_error[:] = head._bank.pulse, head._bank.pot_error
+    assert loop.run(50, True, 2, np.radians(6.0), switch_at=5) == 7  # a command on its way: not before
     head.send_motor_command(MOTOR_HOME + np.array([20, 0, 0, 20, 0, 0, 0, 0, 0]))
     head._apply_due_commands()
-    assert loop(3, True, 2, np.radians(6.0)) == 3  # moving fast: runs its whole budget
+    assert loop.run(3, True, 2, np.radians(6.0)) == 3  # moving fast: runs its whole budget
     head.close()

@@ -139,6 +139,20 @@ class HeadLinkage:
         out[6:9] = self._neck.joints_deg(*s[6:9])
         return np.array(out)
 
+    def kernel_params(self) -> dict:
+        """The numbers `joints_deg` uses, for the C tick loop (tick_loop.CTickLoop)."""
+        return {
+            "bars": np.array(self._rows),
+            "span_deg": self.SPAN_DEG,
+            "step_deg": self.STEP_DEG,
+            "eye_offset": [o for offsets in self._offsets for o in offsets],
+            "roll_gain": self._roll_gain,
+            "pan_from_tilt": self._pan_from_tilt,
+            "tilt_from_pan": self._tilt_from_pan,
+            "neck_lever_ratio": float(self._neck.lever_ratio),
+            "neck_offset": [float(o) for o in self._neck.horn_offset_deg],
+        }
+
     def _bar(self, row: int, x: float) -> float:
         """Four-bar `row` (left pan, left tilt, right pan, right tilt) at input x, from the table."""
         pos = (min(max(x, -self.SPAN_DEG), self.SPAN_DEG - self.STEP_DEG) + self.SPAN_DEG) * (1 / self.STEP_DEG)

@@ -126,8 +126,14 @@ class ServoElectronics:
 
     def set_pulse(self, pulse_target: np.ndarray) -> None:
         """A new pulse; servos whose target changed draw a new potentiometer error."""
+        self.pulse[:], self.pot_error[:] = self.plan_pulse(pulse_target)
+
+    def plan_pulse(self, pulse_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(pulse, potentiometer error) that `set_pulse` would give, drawing the new errors now
+        but leaving the servos as they are (for a command on its way)."""
         new = pulse_target != self.pulse
+        pot_error = self.pot_error.copy()
         if new.any():
-            self.pulse[:] = pulse_target
             draw = self.rng.normal(0.0, 1.0, new.size) * self.repeatability
-            np.copyto(self.pot_error, draw, where=new)
+            np.copyto(pot_error, draw, where=new)
+        return pulse_target, pot_error

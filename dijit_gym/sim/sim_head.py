@@ -33,7 +33,7 @@ from dijit_gym.sim.optics import SensorModel
 from dijit_gym.sim.render import BinocularRenderer
 from dijit_gym.sim.scene import SimScene
 from dijit_gym.sim.servo import ServoElectronics, pulse_quantised_rad
-from dijit_gym.sim.tick_loop import ServoBank, make_tick_loop
+from dijit_gym.sim.tick_loop import JointMap, ServoBank, make_tick_loop
 
 RIGHT_EYE_DELAY_S = 0.033  # paper: "The right camera starts moving 33 ms after the left camera"
 RIGHT_EYE_MOTORS = np.array([MOTOR_INDEX[n] for n in ("right_pan", "right_tilt", "right_roll")])
@@ -113,9 +113,15 @@ class SimHead(Head):
             output=self._servo_out_rad,
             backlash=np.radians(self.build.backlash_deg),
         )
-        self._run_ticks = make_tick_loop(self._bank, tick_loop)
-        self._linkage = HeadLinkage([self.build.eyes[cam].linkage for cam in CAMERAS], self.build.neck)
-        self._head_lo, self._head_hi = self.index.head_range_deg.T.copy()
+        head_lo, head_hi = self.index.head_range_deg.T.copy()
+        joints = JointMap(
+            HeadLinkage([self.build.eyes[cam].linkage for cam in CAMERAS], self.build.neck),
+            head_lo,
+            head_hi,
+            self.index.head_qpos,
+            self.index.head_dof,
+        )
+        self._loop = make_tick_loop(self._bank, joints, tick_loop)
         self._imu_body = dict(self.index.imu_bodies)
         self._imu_noise, self._sensor_noise = imu_noise, sensor_noise
         self._detection_noise_px = float(detection_noise_px)
@@ -202,21 +208,32 @@ class SimHead(Head):
             raise ValueError(f"max_ticks and still_ticks must be >= 1, got {max_ticks!r}, {still_ticks!r}")
         max_ticks, still_ticks = int(max_ticks), int(still_ticks)
         tol = float(np.radians(tol_deg * TICK_HZ))
-        left = max_ticks
+        left, switch_at = max_ticks, -1
         while left > 0 and self._pending:
             self._apply_due_commands()
             if not self._pending:
-                break  # every command has reached its servo: from this tick on, stillness counts
+                break  # every command has reached its servos: from this tick on, stillness counts
             next_due = min(due for due, _, _ in self._pending)
+            if len(self._pending) == 1 and next_due - self._tick < left:
+                # The last one (the right eye's) is sure to arrive within this run: hand it to
+                # the loop, which switches to it on its tick. Its potentiometer draws happen
+                # now, exactly as they would on arrival (nothing else draws in between).
+                _, mask, values = self._pending.pop()
+                np.copyto(self._applied, values, where=mask)
+                self._bank.next_pulse[:], self._bank.next_pot_error[:] = self._electronics.plan_pulse(
+                    pulse_quantised_rad(self._applied)
+                )
+                switch_at = next_due - self._tick
+                break
             left -= self._advance(min(left, next_due - self._tick), settle=False)
         if left > 0:
-            self._advance(left, settle=True, still_ticks=still_ticks, tol=tol)
+            self._advance(left, settle=True, still_ticks=still_ticks, tol=tol, switch_at=switch_at)
         return self._finish_tick()
 
-    def _advance(self, ticks: int, settle: bool, still_ticks: int = 1, tol: float = 0.0) -> int:
+    def _advance(self, ticks: int, settle: bool, still_ticks: int = 1, tol: float = 0.0, switch_at: int = -1) -> int:
         """Up to `ticks` ticks of servo physics and backlash (stopping early once still, with
         `settle`); joints, cameras and IMUs are left stale. Returns the ticks run."""
-        ran = self._run_ticks(ticks, settle, still_ticks, tol)
+        ran = self._loop.run(ticks, settle, still_ticks, tol, switch_at)
         self._tick += ran
         return ran
 
@@ -346,11 +363,7 @@ class SimHead(Head):
         self._electronics.set_pulse(pulse_quantised_rad(self._applied))
 
     def _update_head_joints(self) -> None:
-        joints = self._linkage.joints_deg(np.degrees(self._servo_out_rad))
-        np.minimum(np.maximum(joints, self._head_lo, out=joints), self._head_hi, out=joints)  # mechanical stops
-        self.data.qpos[self.index.head_qpos] = np.radians(joints, out=joints)
-        self.data.qvel[self.index.head_dof] = 0.0
-        mujoco.mj_kinematics(self.model, self.data)
+        self._loop.update_joints()
         self._poses = None
 
     def _read_state(self) -> HeadState:

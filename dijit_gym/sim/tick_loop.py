@@ -1,11 +1,13 @@
 """The servo tick loop: each 60 Hz tick, the servo electronics set drive targets, MuJoCo steps
-the rotors for 1/60 s, backlash moves the servo outputs, and a settling test may end the run.
+the rotors for 1/60 s, backlash moves the servo outputs, and a settling test may end the run;
+after a run, the linkages turn the servo outputs into the head's joint angles.
 
-Two implementations of exactly the same arithmetic: `run_ticks_python` (the reference, numpy)
-and a C kernel (`_tick_loop.c`, loaded with ctypes) that runs the same loop without a Python
-call per tick: MuJoCo's own `mj_step` is called from C through its address, on the same model
-and data. Tests check that both give bit-identical trajectories. The C kernel is used when it
-was compiled (`pip install` builds it); set `DIJIT_TICK_LOOP=python` to force the reference.
+Two implementations of exactly the same arithmetic: `PythonTickLoop` (the reference, numpy)
+and `CTickLoop`, a C kernel (`_tick_loop.c`, loaded with ctypes) that runs a whole settling
+saccade in one call: MuJoCo's own `mj_step` and `mj_kinematics` are called from C through their
+addresses, on the same model and data. Tests check that both give bit-identical trajectories.
+The C kernel is used when it was compiled (`pip install` builds it); set
+`DIJIT_TICK_LOOP=python` to force the reference.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import os
 import mujoco
 import numpy as np
 
-from dijit_gym.sim.linkage import play
+from dijit_gym.sim.linkage import HeadLinkage, play
 
 IMPLEMENTATIONS = ("auto", "c", "python")
 
@@ -42,12 +44,29 @@ class ServoBank:
     shaft_vel: np.ndarray  # view of MjData.qvel for the servo rotors
     output: np.ndarray  # servo output after backlash (state)
     backlash: np.ndarray  # width of each servo's backlash gap
+    # A command on its way: pulse and potentiometer error from tick `switch_at` of a run.
+    next_pulse: np.ndarray = None
+    next_pot_error: np.ndarray = None
 
     def __post_init__(self):
+        if self.next_pulse is None:
+            self.next_pulse, self.next_pot_error = self.pulse.copy(), self.pot_error.copy()
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if isinstance(value, np.ndarray) and not (value.dtype == np.float64 and value.flags.c_contiguous):
                 raise ValueError(f"ServoBank.{field.name} must be a contiguous float64 array")
+
+
+@dataclasses.dataclass(frozen=True)
+class JointMap:
+    """Where the servo outputs go: the linkages, the joints' mechanical stops (deg) and their
+    addresses in MjData (qpos and dof, in HeadLinkage's joint order)."""
+
+    linkage: HeadLinkage
+    lo_deg: np.ndarray
+    hi_deg: np.ndarray
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
 
 
 def drive_targets(bank: ServoBank) -> np.ndarray:
@@ -60,21 +79,45 @@ def drive_targets(bank: ServoBank) -> np.ndarray:
     return bank.drive_target
 
 
-def run_ticks_python(bank: ServoBank, max_ticks: int, settle: bool, still_ticks: int, tol: float) -> int:
-    """Reference loop: up to `max_ticks` ticks; with `settle`, stop once every rotor has turned
-    slower than `tol` (rad/s) for `still_ticks` ticks in a row. Returns the ticks run."""
-    still = ticks = 0
-    while ticks < max_ticks:
-        bank.ctrl[:] = drive_targets(bank)
-        mujoco.mj_step(bank.model, bank.data, nstep=bank.substeps)
-        ticks += 1
-        play(bank.output, bank.shaft, bank.backlash, out=bank.output)
-        if settle:
-            moving = bool(np.any(np.abs(bank.shaft_vel) > tol))
-            still = 0 if moving else still + 1
-            if still >= still_ticks:
-                break
-    return ticks
+class PythonTickLoop:
+    """The reference implementation, in numpy."""
+
+    def __init__(self, bank: ServoBank, joints: JointMap):
+        self.bank, self.joints = bank, joints
+
+    def run(self, max_ticks: int, settle: bool, still_ticks: int, tol: float, switch_at: int = -1) -> int:
+        """Up to `max_ticks` ticks; with `settle`, stop once every rotor has turned slower than
+        `tol` (rad/s) for `still_ticks` ticks in a row, counting only from tick `switch_at`, where
+        the bank's next pulse reaches the servos (-1: none pending). Returns the ticks run."""
+        bank = self.bank
+        still = ticks = 0
+        while ticks < max_ticks:
+            if ticks == switch_at:
+                bank.pulse[:] = bank.next_pulse
+                bank.pot_error[:] = bank.next_pot_error
+            bank.ctrl[:] = drive_targets(bank)
+            mujoco.mj_step(bank.model, bank.data, nstep=bank.substeps)
+            ticks += 1
+            play(bank.output, bank.shaft, bank.backlash, out=bank.output)
+            if settle:
+                moving = bool(np.any(np.abs(bank.shaft_vel) > tol))
+                still = 0 if (moving or ticks <= switch_at) else still + 1
+                if still >= still_ticks:
+                    break
+        return ticks
+
+    def update_joints(self) -> None:
+        """Servo outputs -> joint angles (at rest, within their stops) -> kinematics."""
+        bank, j = self.bank, self.joints
+        joints = j.linkage.joints_deg(np.degrees(bank.output))
+        np.minimum(np.maximum(joints, j.lo_deg, out=joints), j.hi_deg, out=joints)
+        bank.data.qpos[j.qpos_adr] = np.radians(joints, out=joints)
+        bank.data.qvel[j.dof_adr] = 0.0
+        mujoco.mj_kinematics(bank.model, bank.data)
+
+
+_ARRAYS = ("pulse", "pot_error", "half_band", "limit", "drive_target", "ctrl", "shaft", "shaft_vel", "output")
+_ARRAYS += ("backlash", "next_pulse", "next_pot_error")
 
 
 class _BankStruct(ctypes.Structure):
@@ -82,39 +125,86 @@ class _BankStruct(ctypes.Structure):
 
     _fields_ = [
         ("mj_step", ctypes.c_void_p),
+        ("mj_kinematics", ctypes.c_void_p),
         ("model", ctypes.c_void_p),
         ("data", ctypes.c_void_p),
         ("substeps", ctypes.c_int),
         ("n", ctypes.c_int),
-        *((name, ctypes.c_void_p) for name in ("pulse", "pot_error", "half_band", "limit", "drive_target")),
-        *((name, ctypes.c_void_p) for name in ("ctrl", "shaft", "shaft_vel", "output", "backlash")),
+        *((name, ctypes.c_void_p) for name in _ARRAYS),
+    ]
+
+
+class _LinkageStruct(ctypes.Structure):
+    """dijit_linkage in _tick_loop.c, field for field."""
+
+    _fields_ = [
+        ("bars", ctypes.c_void_p),
+        ("n_grid", ctypes.c_int),
+        ("span_deg", ctypes.c_double),
+        ("step_deg", ctypes.c_double),
+        ("eye_offset", ctypes.c_double * 6),
+        ("roll_gain", ctypes.c_double * 2),
+        ("pan_from_tilt", ctypes.c_double * 2),
+        ("tilt_from_pan", ctypes.c_double * 2),
+        ("neck_lever_ratio", ctypes.c_double),
+        ("neck_offset", ctypes.c_double * 3),
+        ("joint_lo", ctypes.c_double * 9),
+        ("joint_hi", ctypes.c_double * 9),
+        ("joint_qpos", ctypes.c_int * 9),
+        ("joint_dof", ctypes.c_int * 9),
+        ("qpos", ctypes.c_void_p),
+        ("qvel", ctypes.c_void_p),
     ]
 
 
 class CTickLoop:
-    """The C kernel bound to one ServoBank (keeps the bank, so its arrays stay alive)."""
+    """The C kernel bound to one ServoBank and JointMap (it keeps both, so their arrays stay
+    alive while the kernel holds their addresses)."""
 
-    def __init__(self, bank: ServoBank):
-        lib, mj_step = _kernel()
-        self.bank = bank
-        arrays = {f.name: getattr(bank, f.name) for f in dataclasses.fields(bank)}
+    def __init__(self, bank: ServoBank, joints: JointMap):
+        lib, addresses = _kernel()
+        self.bank, self.joints = bank, joints
         self._struct = _BankStruct(
-            mj_step=mj_step,
+            mj_step=addresses["mj_step"],
+            mj_kinematics=addresses["mj_kinematics"],
             model=bank.model._address,
             data=bank.data._address,
             substeps=bank.substeps,
             n=len(bank.pulse),
-            **{name: a.ctypes.data for name, a in arrays.items() if isinstance(a, np.ndarray)},
+            **{name: getattr(bank, name).ctypes.data for name in _ARRAYS},
         )
-        self._run = lib.dijit_run_ticks
-        self._ref = ctypes.byref(self._struct)
+        params = joints.linkage.kernel_params()
+        self._bars = np.ascontiguousarray(params.pop("bars"), dtype=np.float64)
+        self._linkage = _LinkageStruct(
+            bars=self._bars.ctypes.data,
+            n_grid=self._bars.shape[1],
+            **{name: _c_array(ctypes.c_double, value) if np.ndim(value) else value for name, value in params.items()},
+            joint_lo=_c_array(ctypes.c_double, joints.lo_deg),
+            joint_hi=_c_array(ctypes.c_double, joints.hi_deg),
+            joint_qpos=_c_array(ctypes.c_int, joints.qpos_adr),
+            joint_dof=_c_array(ctypes.c_int, joints.dof_adr),
+            qpos=bank.data.qpos.ctypes.data,
+            qvel=bank.data.qvel.ctypes.data,
+        )
+        self._run, self._update = lib.dijit_run_ticks, lib.dijit_update_joints
+        self._bank_ref, self._linkage_ref = ctypes.byref(self._struct), ctypes.byref(self._linkage)
 
-    def __call__(self, max_ticks: int, settle: bool, still_ticks: int, tol: float) -> int:
-        return self._run(self._ref, int(max_ticks), int(bool(settle)), int(still_ticks), float(tol))
+    def run(self, max_ticks: int, settle: bool, still_ticks: int, tol: float, switch_at: int = -1) -> int:
+        """As PythonTickLoop.run."""
+        return self._run(self._bank_ref, int(max_ticks), int(bool(settle)), int(still_ticks), float(tol), switch_at)
+
+    def update_joints(self) -> None:
+        """As PythonTickLoop.update_joints."""
+        self._update(self._bank_ref, self._linkage_ref)
 
 
-def make_tick_loop(bank: ServoBank, implementation: str | None = None):
-    """A callable (max_ticks, settle, still_ticks, tol) -> ticks run, over `bank`.
+def _c_array(ctype, values):
+    values = [int(v) if ctype is ctypes.c_int else float(v) for v in np.ravel(values)]
+    return (ctype * len(values))(*values)
+
+
+def make_tick_loop(bank: ServoBank, joints: JointMap, implementation: str | None = None):
+    """The tick loop over `bank` and `joints`: an object with `run(...)` and `update_joints()`.
 
     implementation: "c", "python" or "auto" (the C kernel where it was built); default: the
     DIJIT_TICK_LOOP environment variable, else "auto".
@@ -123,8 +213,8 @@ def make_tick_loop(bank: ServoBank, implementation: str | None = None):
     if choice not in IMPLEMENTATIONS:
         raise ValueError(f"tick loop implementation must be one of {IMPLEMENTATIONS}, got {choice!r}")
     if choice == "python" or (choice == "auto" and not c_kernel_available()):
-        return lambda max_ticks, settle, still_ticks, tol: run_ticks_python(bank, max_ticks, settle, still_ticks, tol)
-    return CTickLoop(bank)
+        return PythonTickLoop(bank, joints)
+    return CTickLoop(bank, joints)
 
 
 def c_kernel_available() -> bool:
@@ -138,8 +228,9 @@ def c_kernel_available() -> bool:
 _KERNEL: tuple | None = None
 
 
-def _kernel() -> tuple[ctypes.CDLL, int]:
-    """(the compiled kernel, mj_step's address in the MuJoCo library Python loaded)."""
+def _kernel() -> tuple[ctypes.CDLL, dict[str, int]]:
+    """(the compiled kernel, the addresses of mj_step and mj_kinematics in the MuJoCo library
+    Python loaded)."""
     global _KERNEL
     if _KERNEL is None:
         spec = importlib.util.find_spec("dijit_gym.sim._tick_loop")
@@ -147,10 +238,16 @@ def _kernel() -> tuple[ctypes.CDLL, int]:
             raise OSError("the C tick loop was not built (reinstall dijit-gym with a C compiler)")
         lib = ctypes.CDLL(spec.origin)
         lib.dijit_run_ticks.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double]
+        lib.dijit_run_ticks.argtypes += [ctypes.c_int]
         lib.dijit_run_ticks.restype = ctypes.c_int
+        lib.dijit_update_joints.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.dijit_update_joints.restype = None
         candidates = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
         if not candidates:
             raise OSError("libmujoco.so not found beside the mujoco package")
-        mj_step = ctypes.cast(ctypes.CDLL(candidates[-1]).mj_step, ctypes.c_void_p).value
-        _KERNEL = (lib, mj_step)
+        mujoco_lib = ctypes.CDLL(candidates[-1])
+        addresses = {
+            name: ctypes.cast(getattr(mujoco_lib, name), ctypes.c_void_p).value for name in ("mj_step", "mj_kinematics")
+        }
+        _KERNEL = (lib, addresses)
     return _KERNEL
