@@ -374,7 +374,7 @@ class DijitEnv(gym.Env):
             pan, tilt = head_frame_angles(ray, head_rot)
             if abs(pan) > region_pan or abs(tilt) > region_tilt:
                 continue
-            position = np.array([eye_x + depth * ray[0], eye_y + depth * ray[1], eye_z + depth * ray[2]])
+            position = (eye_x + depth * ray[0], eye_y + depth * ray[1], eye_z + depth * ray[2])
             amplitudes = []
             for cam, k in zip(CAMERAS, intrinsics):
                 pixel = sim.project(cam, position)
@@ -383,7 +383,7 @@ class DijitEnv(gym.Env):
                 amplitudes.append(angle_from_center(k, pixel).total_deg)
             else:
                 if "amplitude_deg" in spec or lo <= (amplitudes[0] + amplitudes[1]) / 2 < hi:
-                    return position
+                    return np.array(position)
         return None
 
     def _sim(self):

@@ -270,13 +270,19 @@ class SimHead(Head):
         out = dict.fromkeys(CAMERAS)
         if not self.scene.target_visible:
             return out
-        target, normal = self.scene.target_position, self.scene.target_normal
+        target, (nx, ny, nz) = self.scene.target_position.tolist(), self.scene.target_normal.tolist()
         for cam in CAMERAS:
-            pixel = self.project(cam, target)
+            pixel = self._pixel(cam, target)
+            cx, cy, cz = self._pose_lists[cam][1]
             # The marker is found only from its printed side.
-            if pixel is not None and float(np.dot(normal, self._pose(cam)[1] - target)) > 0:
-                pixel = pixel + self.rng.normal(0.0, self._detection_noise_px, 2) if self._detection_noise_px else pixel
-                out[cam] = pixel if self._intrinsics[cam].in_image(pixel, margin=2) else None
+            if pixel is not None and nx * (cx - target[0]) + ny * (cy - target[1]) + nz * (cz - target[2]) > 0:
+                u, v = pixel
+                if self._detection_noise_px:
+                    du, dv = self.rng.normal(0.0, self._detection_noise_px, 2).tolist()
+                    u, v = u + du, v + dv
+                k = self._intrinsics[cam]
+                if 2 <= u <= k.width - 3 and 2 <= v <= k.height - 3:  # as in_image(margin=2)
+                    out[cam] = np.array([u, v])
         return out
 
     # ---- simulation-only ground truth -----------------------------------------------------
@@ -306,7 +312,21 @@ class SimHead(Head):
                 cam: (xmat[i].reshape(3, 3) * OPENCV_FROM_MUJOCO_CAM, xpos[i].copy())
                 for cam, i in self.index.cameras.items()
             }
+            self._pose_lists = {cam: (rot.tolist(), centre.tolist()) for cam, (rot, centre) in self._poses.items()}
         return self._poses[camera]
+
+    def _pixel(self, camera: str, point: list[float]) -> tuple[float, float] | None:
+        """`project` in plain floats (it runs for every target candidate and detection)."""
+        self._pose(camera)
+        rot, (cx, cy, cz) = self._pose_lists[camera]
+        dx, dy, dz = point[0] - cx, point[1] - cy, point[2] - cz
+        r0, r1, r2 = rot
+        z = dx * r0[2] + dy * r1[2] + dz * r2[2]  # camera frame: (p - c) @ R
+        if z <= 1e-6:
+            return None
+        x, y = dx * r0[0] + dy * r1[0] + dz * r2[0], dx * r0[1] + dy * r1[1] + dz * r2[1]
+        k = self._intrinsics[camera]
+        return k.fx * x / z + k.cx, k.fy * y / z + k.cy
 
     def project_points(self, camera: str, points_world) -> tuple[np.ndarray, np.ndarray]:
         """True pixels (N, 2) and depths along the optical axis (N,) of world points (N, 3);
@@ -326,12 +346,8 @@ class SimHead(Head):
 
     def project(self, camera: str, point_world) -> np.ndarray | None:
         """True pixel of a world point in `camera`, or None when it is behind the camera."""
-        rot, centre = self._pose(check_camera(camera))
-        x, y, z = ((np.asarray(point_world, dtype=np.float64) - centre) @ rot).tolist()  # camera frame
-        if z <= 1e-6:
-            return None
-        k = self._intrinsics[camera]
-        return np.array([k.fx * x / z + k.cx, k.fy * y / z + k.cy])
+        pixel = self._pixel(check_camera(camera), np.asarray(point_world, dtype=np.float64).tolist())
+        return None if pixel is None else np.array(pixel)
 
     def ground_truth(self, cameras: bool = True) -> dict:
         """Everything a policy must not see: joint, rotor and output angles, the target's
