@@ -2,8 +2,9 @@
 
 Each 60 Hz tick: due motor commands reach the servos (the right eye's two ticks after the left's,
 as the paper measured 33 ms), each servo's electronics turn the pulse into a drive target
-(PWM quantisation, deadband), MuJoCo steps the servo rotors for 1/60 s, backlash and the linkages
-turn rotor angles into neck and eye joint angles, and the IMUs read the camera frames.
+(PWM quantisation, deadband), MuJoCo steps the servo rotors for 1/60 s and backlash moves the
+servo outputs (`tick_loop`: a whole settling saccade in one call). When the state is read, the
+linkages turn the servo outputs into neck and eye joint angles and the IMUs read the camera frames.
 """
 
 from __future__ import annotations
