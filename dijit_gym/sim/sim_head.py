@@ -329,18 +329,6 @@ class SimHead(Head):
         k = self._intrinsics[camera]
         return k.fx * x / z + k.cx, k.fy * y / z + k.cy
 
-    def project_points(self, camera: str, points_world) -> tuple[np.ndarray, np.ndarray]:
-        """True pixels (N, 2) and depths along the optical axis (N,) of world points (N, 3);
-        points behind the camera get pixels far outside the image."""
-        rot, centre = self._pose(check_camera(camera))
-        p_cam = (np.asarray(points_world, dtype=np.float64) - centre) @ rot
-        z = p_cam[:, 2]
-        k = self._intrinsics[camera]
-        front = z > 1e-6
-        pixels = p_cam[:, :2] * ((k.fx, k.fy) / np.where(front, z, 1.0)[:, None]) + (k.cx, k.cy)
-        pixels[~front] = -1e6
-        return pixels, z
-
     def head_rotation(self) -> np.ndarray:
         """World-from-head rotation (x forward, y left, z up), which the neck sets."""
         return self.data.xmat[self.index.head_body].reshape(3, 3).copy()
