@@ -1,5 +1,7 @@
 """The compiled tick loop and its numpy reference give the same simulation, bit for bit."""
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -38,6 +40,14 @@ def test_c_and_python_tick_loops_give_identical_trajectories():
     assert c.shape == python.shape
     np.testing.assert_array_equal(c, python)
     assert np.ptp(c[:, -9:], axis=0).max() > 10  # the servos really moved
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler: the numpy loop is the fallback")
+def test_the_install_built_the_kernel_and_heads_use_it_by_default():
+    assert c_kernel_available(), "pip install -e . should have compiled dijit_gym/sim/_tick_loop.c"
+    head = SimHead("nominal", tick_loop="auto")
+    assert isinstance(head._loop, CTickLoop)
+    head.close()
 
 
 def test_unknown_tick_loop_is_rejected_naming_the_choices():
