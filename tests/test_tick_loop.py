@@ -7,22 +7,31 @@ import pytest
 
 from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_LO
 from dijit_gym.sim import SimHead
+from dijit_gym.sim.sim_head import RIGHT_EYE_MOTORS
 from dijit_gym.sim.tick_loop import CTickLoop, ServoBank, c_kernel_available
 
 needs_kernel = pytest.mark.skipif(not c_kernel_available(), reason="the C tick loop was not built")
 
 
 def _trajectory(implementation: str) -> np.ndarray:
-    """Saccades, single frames and settles on a realistic build; every state it passes through."""
+    """Saccades, single frames and settles on a realistic build; every state it passes through:
+    commands still on their way while ticking frame by frame, several in flight at once, and
+    tick budgets that end before the right eye's command arrives or before the servos stop."""
     head = SimHead(2, seed=5, tick_loop=implementation)
     rng = np.random.default_rng(1)
     rows = []
-    for i in range(40):
-        values = np.clip(MOTOR_HOME + rng.integers(-15, 16, 9), MOTOR_LO, MOTOR_HI)
-        head.send_motor_command(values)
-        for _ in range(i % 4):  # commands still on their way while ticking frame by frame
-            head.tick()
-        state = head.settle(max_ticks=30 + i)
+    for i in range(48):
+        if i % 4 == 3:  # only the right eye moves: nothing but its late command stirs the servos
+            values = head.state.motor_command.copy()
+            values[RIGHT_EYE_MOTORS[:2]] += rng.integers(-3, 4, 2)
+            head.send_motor_command(np.clip(values, MOTOR_LO, MOTOR_HI))
+        else:
+            for _ in range(1 + i % 3 // 2):
+                head.send_motor_command(np.clip(MOTOR_HOME + rng.integers(-15, 16, 9), MOTOR_LO, MOTOR_HI))
+            for _ in range(i % 4):
+                head.tick()
+        budget = (1, 2, 4)[i % 3] if i % 5 == 0 else 30 + i
+        state = head.settle(max_ticks=budget, still_ticks=1 + (i // 4) % 2)
         truth = head.ground_truth()
         rows.append(
             np.concatenate(

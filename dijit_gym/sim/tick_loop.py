@@ -242,9 +242,11 @@ def _kernel() -> tuple[ctypes.CDLL, dict[str, int]]:
         lib.dijit_run_ticks.restype = ctypes.c_int
         lib.dijit_update_joints.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         lib.dijit_update_joints.restype = None
-        candidates = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
+        here = os.path.dirname(mujoco.__file__)
+        names = ("libmujoco.so*", "libmujoco*.dylib", "mujoco.dll")  # Linux, macOS, Windows wheels
+        candidates = sorted(path for name in names for path in glob.glob(os.path.join(here, name)))
         if not candidates:
-            raise OSError("libmujoco.so not found beside the mujoco package")
+            raise OSError(f"no MuJoCo library ({', '.join(names)}) beside the mujoco package in {here}")
         mujoco_lib = ctypes.CDLL(candidates[-1])
         addresses = {
             name: ctypes.cast(getattr(mujoco_lib, name), ctypes.c_void_p).value for name in ("mj_step", "mj_kinematics")
