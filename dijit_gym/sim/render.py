@@ -10,6 +10,11 @@ cost, and marker centres are found within 0.1 px (median) of their projection wi
 headlight would follow the first camera and light both halves (tests/test_render.py checks each
 half against MuJoCo's own Renderer for that camera).
 
+Scenery textures (the backdrop wall) are sampled from the nearest mipmap level, bilinearly,
+instead of MuJoCo's trilinear blend of two levels: on llvmpipe that blend costs a fifth of a
+small frame (84x84 pairs: 0.42 against 0.35 ms), and the wall is only a background. The board
+and the target keep trilinear filtering, as detection accuracy depends on them.
+
 llvmpipe rasterises in worker threads by default; for small frames the hand-over costs more
 than it saves (84x84 pairs: about 1.4x slower on 2 cores; 640x432: about 10 % faster), so when a
 process's first renderer draws small frames it asks Mesa to draw in the calling thread
@@ -29,6 +34,7 @@ _GL_CAMERA_FIELDS = ("pos", "forward", "up", "frustum_center", "frustum_width", 
 _GL_CAMERA_FIELDS += ("frustum_near", "frustum_far", "orthographic")
 
 
+SCENERY_TEXTURES = ("wall",)  # textures no measurement depends on (see the module docstring)
 INLINE_RASTER_MAX_WIDTH = 160  # frames up to this wide (per eye) draw fastest without threads
 _FIRST_CONTEXT_MADE = False
 
@@ -39,6 +45,22 @@ def _choose_rasterizer_threads(width: int) -> None:
     if not _FIRST_CONTEXT_MADE and width <= INLINE_RASTER_MAX_WIDTH:
         os.environ.setdefault("LP_NUM_THREADS", "0")
     _FIRST_CONTEXT_MADE = True
+
+
+def _sample_scenery_from_nearest_mipmap(model: mujoco.MjModel, ctx: mujoco.MjrContext) -> None:
+    """Bilinear filtering within the nearest mipmap level for SCENERY_TEXTURES (current context)."""
+    from OpenGL import GL
+
+    for name in SCENERY_TEXTURES:
+        texture = model.texture(name).id if name in _texture_names(model) else None
+        if texture is not None and model.tex_type[texture] == mujoco.mjtTexture.mjTEXTURE_2D:
+            GL.glBindTexture(GL.GL_TEXTURE_2D, int(ctx.texture[texture]))
+            GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MIN_FILTER, GL.GL_LINEAR_MIPMAP_NEAREST)
+    GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+
+
+def _texture_names(model: mujoco.MjModel) -> set[str]:
+    return {model.texture(i).name for i in range(model.ntex)}
 
 
 class BinocularRenderer:
@@ -66,6 +88,7 @@ class BinocularRenderer:
             model.vis.quality.offsamples = saved_samples
             model.vis.global_.offwidth, model.vis.global_.offheight = saved_size
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        _sample_scenery_from_nearest_mipmap(model, self._ctx)
         self._scene = mujoco.MjvScene(model, maxgeom=200)
         self._second_eye = mujoco.MjvScene(model, maxgeom=1)  # only its cameras are used
         self._option = mujoco.MjvOption()
