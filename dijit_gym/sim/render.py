@@ -30,8 +30,18 @@ import mujoco
 import numpy as np
 
 HEAD_BODY_GROUP = 2
-_GL_CAMERA_FIELDS = ("pos", "forward", "up", "frustum_center", "frustum_width", "frustum_bottom", "frustum_top")
-_GL_CAMERA_FIELDS += ("frustum_near", "frustum_far", "orthographic")
+_GL_CAMERA_FIELDS = (  # what mjv_averageCamera fills in and mjr_render reads
+    "pos",
+    "forward",
+    "up",
+    "frustum_center",
+    "frustum_width",
+    "frustum_bottom",
+    "frustum_top",
+    "frustum_near",
+    "frustum_far",
+    "orthographic",
+)
 
 
 SCENERY_TEXTURES = ("wall",)  # textures no measurement depends on (see the module docstring)

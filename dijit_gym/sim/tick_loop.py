@@ -45,8 +45,8 @@ class ServoBank:
     output: np.ndarray  # servo output after backlash (state)
     backlash: np.ndarray  # width of each servo's backlash gap
     # A command on its way: pulse and potentiometer error from tick `switch_at` of a run.
-    next_pulse: np.ndarray = None
-    next_pot_error: np.ndarray = None
+    next_pulse: np.ndarray | None = None
+    next_pot_error: np.ndarray | None = None
 
     def __post_init__(self):
         if self.next_pulse is None:
