@@ -277,6 +277,13 @@ class Head(abc.ABC):
         self.close()
         return False
 
+    def __getstate__(self):
+        # Without this, copy and pickle fail deep inside ctypes or a serial port with no hint.
+        raise TypeError(
+            f"a {type(self).__name__} cannot be copied or pickled: it holds a live simulation or device "
+            "link; build another head with the same arguments instead"
+        )
+
 
 @functools.lru_cache(maxsize=16)
 def _nominal_intrinsics(width: int, height: int) -> CameraIntrinsics:
@@ -289,8 +296,31 @@ def check_camera(camera: str) -> str:
     return camera
 
 
+def check_image_size(size, name: str = "image size", largest: tuple[int, int] = (1280, 960)) -> tuple[int, int]:
+    """(width, height) as two integers from 16x16 up to `largest` (the simulated cameras' limit
+    by default); ValueError naming `name` and the allowed range otherwise."""
+    try:
+        width, height = (int(s) for s in size)
+        exact = (width, height) == tuple(size)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be (width, height), got {size!r}") from None
+    if not (exact and 16 <= width <= largest[0] and 16 <= height <= largest[1]):
+        raise ValueError(
+            f"{name} must be integers (width, height) within 16x16 .. {largest[0]}x{largest[1]}, got {size!r}"
+        )
+    return width, height
+
+
 def as_optics_mapping(settings: OpticalSettings | Mapping[str, OpticalSettings]) -> dict:
     """Accept one OpticalSettings for both cameras, or a {camera: settings} mapping."""
     if isinstance(settings, OpticalSettings):
         return {cam: settings for cam in CAMERAS}
-    return {check_camera(cam): s for cam, s in settings.items()}
+    if not isinstance(settings, Mapping):
+        raise TypeError(
+            f"optics must be an OpticalSettings or a {{camera: OpticalSettings}} dict, got {type(settings).__name__}"
+        )
+    for cam, s in settings.items():
+        check_camera(cam)
+        if not isinstance(s, OpticalSettings):
+            raise TypeError(f"optics[{cam!r}] must be an OpticalSettings, got {type(s).__name__}")
+    return dict(settings)

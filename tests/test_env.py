@@ -152,7 +152,7 @@ def test_out_of_range_actions_are_clipped_and_flagged(env):
         ({"backend": "ros"}, "backend must be one of"),
         ({"build": "prototype"}, "nominal"),
         ({"corrective": "sometimes"}, "corrective must be one of"),
-        ({"image_size": (10, 10)}, "image size"),
+        ({"image_size": (10, 10)}, "image_size must be"),
         ({"backend": "hardware"}, "needs port"),
         ({"start_home_prob": 2}, "start_home_prob"),
     ],

@@ -8,12 +8,25 @@ around the current command (a saccade amplitude). Either way the result is round
 from __future__ import annotations
 
 import dataclasses
+import numbers
 
 import numpy as np
 
 from dijit_gym.head import MOTOR_HI, MOTOR_LO, MOTOR_NAMES
 
 ACTION_MODES = ("absolute", "relative")
+# A relative step wider than the widest motor's whole travel means nothing.
+MAX_DELTA_LIMIT_DEG = float(np.max(MOTOR_HI - MOTOR_LO))
+
+
+def check_max_delta_deg(value) -> float:
+    """The relative action scale: a finite number of degrees in (0, MAX_DELTA_LIMIT_DEG]."""
+    allowed = f"a number of degrees in (0, {MAX_DELTA_LIMIT_DEG:g}]"
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"max_delta_deg must be {allowed}, got {value!r}")
+    if not 0 < value <= MAX_DELTA_LIMIT_DEG:  # also refuses NaN
+        raise ValueError(f"max_delta_deg must be {allowed}, got {value!r}")
+    return float(value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,8 +40,7 @@ class MotorActionMapping:
     def __post_init__(self):
         if self.mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.mode!r}")
-        if not self.max_delta_deg > 0:
-            raise ValueError(f"max_delta_deg must be positive, got {self.max_delta_deg!r}")
+        check_max_delta_deg(self.max_delta_deg)
         idx = np.array(self.motors, dtype=np.intp)
         lo, hi = MOTOR_LO[idx].astype(float), MOTOR_HI[idx].astype(float)
         object.__setattr__(self, "_idx", idx)
@@ -45,10 +57,17 @@ class MotorActionMapping:
         return self._range_centre if self.mode == "absolute" else current[self._idx].astype(float)
 
     def to_motor_values(self, action: np.ndarray, current: np.ndarray) -> np.ndarray:
-        """Action (already validated, in [-1, 1]) -> full 9-motor integer command."""
+        """Action (already validated, in [-1, 1]) -> full 9-motor integer command.
+
+        Clipped to the motor limits before the conversion to integers (a huge float would wrap);
+        a NaN or infinite target raises ValueError instead of reaching the motors."""
+        target = self._centre(current) + self._scale * np.asarray(action, dtype=np.float64)
+        if not np.all(np.isfinite(target)):
+            raise ValueError(f"action {action!r} gives non-finite motor targets; actions must be finite numbers")
+        idx = self._idx
         out = np.array(current, dtype=np.int64)
-        out[self._idx] = np.rint(self._centre(current) + self._scale * action)
-        return np.minimum(np.maximum(out, MOTOR_LO), MOTOR_HI)
+        out[idx] = np.rint(np.minimum(np.maximum(target, MOTOR_LO[idx]), MOTOR_HI[idx]))
+        return out
 
     def to_action(self, values: np.ndarray, current: np.ndarray) -> np.ndarray:
         """The action that commands `values` (9 motors), clipped to [-1, 1]."""

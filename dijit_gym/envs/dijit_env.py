@@ -12,9 +12,11 @@
 `neck=True` adds neck_pan, neck_left, neck_right). `action_mode="relative"`: -1..1 is
 +/- `max_delta_deg` around the current command; `"absolute"`: each motor's whole range. Values
 are rounded to whole servo degrees. Values outside [-1, 1] are clipped (`info["action_clipped"]`);
-NaN, infinite or wrongly shaped actions raise ValueError. `Dijit/Head-v0` takes a Dict:
+NaN, infinite, non-real (complex, boolean, text) or wrongly shaped actions raise ValueError and
+never reach the motors. `Dijit/Head-v0` takes a Dict:
 `motors` Box(-1, 1, (9,)) (absolute) and `optics` Box(-1, 1, (2, 6)) (focus, exposure, gain and
-R, G, B white balance per camera, log-scaled over their ranges).
+R, G, B white balance per camera, log-scaled over their ranges, gain linear; -1 and +1 give the
+ends of `OpticalSettings`' ranges).
 
 ## Observation space (`obs_mode`)
 | key | modes | shape | meaning |
@@ -39,9 +41,21 @@ amplitudes; depths `target_depth_m`) and starts from home with probability `star
 where no target fits). Saccade control: step 1 is the primary saccade, step 2 the corrective one; `corrective`
 = "if_needed" (default) ends after step 1 when both errors are <= `corrective_threshold_deg`, and
 in step 2 holds an eye whose primary error was already below it; "always": two steps; "never":
-one. Frame control: episodes end by the registered time limit (60 ticks, 1 s). On the real
-head (no simulated scene) reset waits up to `target_wait_s` for the experimenter's marker. Reset options:
-`{"start": "home"|"previous", "target": {"amplitude_deg", "direction_deg", "depth_m"} | {"position"}}`.
+one. Frame control (`Dijit/FixationFrames-v0`, `Dijit/Head-v0`): the env never terminates; episodes
+end by the registered time limit's truncation (60 ticks, 1 s; Head-v0 600 ticks). After
+`terminated=True` step() raises ResetNeededError until reset(). On the real head (no simulated
+scene) reset waits up to `target_wait_s` for the experimenter's marker. Reset options:
+`{"start": "home"|"previous", "target": {...}}`, where the target (fixation in simulation only) is
+any of `amplitude_deg` in [0, 30], `direction_deg` (finite; 0 = image right, 90 = up) and `depth_m`
+in [0.2, 10] m, or `{"position": (x, y, z)}` alone (world metres); unknown keys are refused.
+
+## Errors
+Bad arguments, reset options and actions raise ValueError (out of range) or TypeError (wrong
+kind), naming what is allowed, before any work. step() before reset(), after a failed reset() or
+after termination raises `ResetNeededError`; step(), reset() and render() after close() raise
+`EnvClosedError` (both RuntimeError; closing twice is fine). An env cannot be copied or pickled
+(`copy.deepcopy`, `pickle` raise TypeError): it holds a live simulation or serial link; make
+another with the same kwargs, and give vector envs factories (`gym.make_vec`, `SubprocVecEnv`).
 
 ## Arguments
 | kwarg | default | meaning |
@@ -50,24 +64,24 @@ head (no simulated scene) reset waits up to `target_wait_s` for the experimenter
 | `control` | "saccade" | "saccade" (a step is a settled saccade) or "frame" (a 60 Hz tick) |
 | `obs_mode` | "features" | "features", "pixels" or "both" |
 | `action_mode` | "relative" | "relative" or "absolute" |
-| `max_delta_deg` | 30.0 | relative action scale (per saccade or per tick) |
-| `neck` | False | fixation also drives the neck motors |
+| `max_delta_deg` | 30.0 | relative action scale (per saccade or per tick), in (0, 270] deg |
+| `neck` | False | fixation also drives the neck motors (a bool) |
 | `corrective` | "if_needed" | "if_needed", "always" or "never" |
-| `corrective_threshold_deg` | 1.0 | paper: corrective saccade only above 1 deg |
+| `corrective_threshold_deg` | 1.0 | paper: corrective saccade only above 1 deg; finite, >= 0 |
 | `build` | 0 | "nominal" (ideal head) or a build seed (one realistic unit) |
 | `build_seed` | None | alias of `build` for an integer seed |
-| `image_size` | (640, 432) | camera resolution (the sensor's 3088x2076 aspect) |
-| `obs_image_size` | (84, 84) | resolution of pixel observations (same field of view) |
-| `target_depth_m` | (0.6, 2.0) | target distance range (m) |
-| `start_home_prob` | 91/175 | share of episodes starting from home |
-| `lost_target_error_deg` | 25.0 | error charged for a lost target on the real head |
-| `target_wait_s` | 30.0 | real head: how long reset waits for the marker to be seen |
-| `settle_max_ticks` | 90 | longest wait for a saccade to settle |
+| `image_size` | (640, 432) | camera resolution (the sensor's 3088x2076 aspect); 16x16 .. 1280x960 simulated, up to 3088x2076 on hardware |
+| `obs_image_size` | (84, 84) | resolution of pixel observations (same field of view); 16x16 .. 1280x960 |
+| `target_depth_m` | (0.6, 2.0) | target distance range (near, far), within 0.2..10 m |
+| `start_home_prob` | 91/175 | share of episodes starting from home, in [0, 1] |
+| `lost_target_error_deg` | 25.0 | error charged for a lost target on the real head; finite, > 0 |
+| `target_wait_s` | 30.0 | real head: how long reset waits for the marker to be seen; finite, > 0 |
+| `settle_max_ticks` | 90 | longest wait for a saccade to settle; an integer >= 2 |
 | `backend` | "mujoco" | "mujoco" or "hardware" |
 | `port` | None | serial port of the real head (backend="hardware") |
-| `hardware_kwargs` | None | passed to `hw_bridge.open_hardware_head` |
-| `head_kwargs` | None | passed to `SimHead` (noise, detector, delays) |
-| `optics` | None | OpticalSettings for both cameras, or {camera: settings} |
+| `hardware_kwargs` | None | a dict passed to `hw_bridge.open_hardware_head` |
+| `head_kwargs` | None | a dict passed to `SimHead` (noise, detector, delays) |
+| `optics` | None | OpticalSettings for both cameras, or {camera: OpticalSettings} |
 | `render_mode` | None | "rgb_array": both eyes side by side |
 
 ## Version history
@@ -77,20 +91,31 @@ head (no simulated scene) reset waits up to `target_wait_s` for the experimenter
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from dijit_gym.camera_model import PixelError, angle_from_center
+from dijit_gym.camera_model import SENSOR_PIXELS, PixelError, angle_from_center
 from dijit_gym.envs import observations as obs_lib
-from dijit_gym.envs.actions import ACTION_MODES, MotorActionMapping
+from dijit_gym.envs.actions import ACTION_MODES, MotorActionMapping, check_max_delta_deg
 from dijit_gym.envs.targets import (
     PAPER_START_HOME_PROB,
     TargetDistribution,
     gaze_basis,
     head_frame_angles,
     rotate_towards,
+)
+from dijit_gym.envs.validation import (
+    check_bool,
+    check_box_action,
+    check_choice,
+    check_depth_range,
+    check_int,
+    check_optional_dict,
+    check_real,
+    check_reset_options,
 )
 from dijit_gym.head import (
     CAMERAS,
@@ -99,6 +124,7 @@ from dijit_gym.head import (
     Head,
     OpticalSettings,
     as_optics_mapping,
+    check_image_size,
 )
 
 TASKS = ("fixation", "none")
@@ -107,6 +133,14 @@ CORRECTIVE = ("if_needed", "always", "never")
 BACKENDS = ("mujoco", "hardware")
 FIXATION_MOTORS = ("left_pan", "left_tilt", "right_pan", "right_tilt")
 NECK_MOTORS = ("neck_pan", "neck_left", "neck_right")
+
+
+class EnvClosedError(RuntimeError):
+    """step(), reset() or render() on a DijitEnv after close()."""
+
+
+class ResetNeededError(RuntimeError):
+    """step() before the first reset(), after a failed one, or after the episode terminated."""
 
 
 class DijitEnv(gym.Env):
@@ -138,38 +172,40 @@ class DijitEnv(gym.Env):
         optics: OpticalSettings | dict | None = None,
         render_mode: str | None = None,
     ):
-        _check_choice("task", task, TASKS)
-        _check_choice("control", control, CONTROLS)
-        _check_choice("obs_mode", obs_mode, obs_lib.OBS_MODES)
-        _check_choice("action_mode", action_mode, ACTION_MODES)
-        _check_choice("corrective", corrective, CORRECTIVE)
-        _check_choice("backend", backend, BACKENDS)
+        # Every argument is checked before the head is built (that takes a while).
+        check_choice("task", task, TASKS)
+        check_choice("control", control, CONTROLS)
+        check_choice("obs_mode", obs_mode, obs_lib.OBS_MODES)
+        check_choice("action_mode", action_mode, ACTION_MODES)
+        check_choice("corrective", corrective, CORRECTIVE)
+        check_choice("backend", backend, BACKENDS)
         if render_mode is not None:
-            _check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
-        if not 0 <= start_home_prob <= 1:
-            raise ValueError(f"start_home_prob must be in [0, 1], got {start_home_prob!r}")
-        if not (isinstance(settle_max_ticks, int) and settle_max_ticks >= 2):
-            raise ValueError(f"settle_max_ticks must be an integer >= 2, got {settle_max_ticks!r}")
-        if not corrective_threshold_deg >= 0 or not lost_target_error_deg > 0:
-            raise ValueError("corrective_threshold_deg must be >= 0 and lost_target_error_deg > 0")
+            check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
+        max_delta_deg = check_max_delta_deg(max_delta_deg)
+        neck = check_bool("neck", neck)
+        self.corrective_threshold_deg = check_real("corrective_threshold_deg", corrective_threshold_deg, 0.0)
+        self.lost_target_error_deg = check_real("lost_target_error_deg", lost_target_error_deg, 0.0, lo_open=True)
+        self.start_home_prob = check_real("start_home_prob", start_home_prob, 0.0, 1.0)
+        self.settle_max_ticks = check_int("settle_max_ticks", settle_max_ticks, 2)
+        self.target_wait_s = check_real("target_wait_s", target_wait_s, 0.0, lo_open=True)
+        image_size = check_image_size(image_size, "image_size", SENSOR_PIXELS if backend == "hardware" else (1280, 960))
+        self.obs_image_size = check_image_size(obs_image_size, "obs_image_size")
+        self.targets = TargetDistribution(depth_m=check_depth_range(target_depth_m))
+        hardware_kwargs = check_optional_dict("hardware_kwargs", hardware_kwargs)
+        head_kwargs = check_optional_dict("head_kwargs", head_kwargs)
+        optics = {} if optics is None else as_optics_mapping(optics)
         if build_seed is not None:
             if build not in (0, None):
                 raise ValueError("give either build or build_seed, not both")
             build = build_seed
-        self.task, self.control, self.obs_mode = task, control, obs_mode
-        self.corrective, self.corrective_threshold_deg = corrective, float(corrective_threshold_deg)
-        self.start_home_prob = float(start_home_prob)
-        self.lost_target_error_deg = float(lost_target_error_deg)
-        self.settle_max_ticks = settle_max_ticks
-        self.target_wait_s = float(target_wait_s)
+        self.task, self.control, self.obs_mode, self.corrective = task, control, obs_mode, corrective
         self.render_mode = render_mode
-        self.targets = TargetDistribution(depth_m=tuple(target_depth_m))
-        self.obs_image_size = tuple(obs_image_size)
+        self._closed = False
+        self._needs_reset = "call reset() before step()"
         self.head: Head = _open_head(backend, build, image_size, port, hardware_kwargs, head_kwargs)
         self.backend = backend
-        if optics is not None:
-            for cam, settings in as_optics_mapping(optics).items():
-                self.head.set_optics(cam, settings)
+        for cam, settings in optics.items():
+            self.head.set_optics(cam, settings)
 
         if task == "fixation":
             names = FIXATION_MOTORS + (NECK_MOTORS if neck else ())
@@ -190,11 +226,14 @@ class DijitEnv(gym.Env):
 
     # ---- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._check_open()
+        options = check_reset_options(options)
+        if options.get("target") is not None and self._sim() is None:
+            raise ValueError("reset option 'target' needs the simulation; on the real head the experimenter places it")
+        if options.get("target") is not None and self.task != "fixation":
+            raise ValueError("reset option 'target' is for task='fixation'")
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = set(options) - {"start", "target"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; allowed: 'start', 'target'")
+        self._needs_reset = "the last reset() failed; call reset() again before step()"
         fresh = seed is not None or not hasattr(self, "_started")
         if fresh and hasattr(self.head, "reset"):
             self.head.reset(seed=int(self.np_random.integers(2**31)))
@@ -202,7 +241,6 @@ class DijitEnv(gym.Env):
         start = options.get("start")
         if start is None:
             start = "home" if fresh or self.np_random.random() < self.start_home_prob else "previous"
-        _check_choice("start", start, ("home", "previous"))
         if start == "home":
             self.head.home()
         self._start = start
@@ -218,14 +256,16 @@ class DijitEnv(gym.Env):
         )
         obs = self._observe(pixels)
         info = {"start": start, "amplitude_deg": dict(self._amplitude)}
+        self._needs_reset = None
         return obs, info
 
     def step(self, action):
-        if not hasattr(self, "_started"):
-            raise RuntimeError("call reset() before step()")
+        self._check_open()
+        if self._needs_reset:
+            raise ResetNeededError(self._needs_reset)
         if self.task == "none":
             return self._step_free(action)
-        action, clipped = _check_box_action(action, self.action_space)
+        action, clipped = check_box_action(action, self.action_space)
         current = self.head.state.motor_command
         values = self.action_mapping.to_motor_values(action, current)
         saccade_index = self._episode_step
@@ -258,27 +298,44 @@ class DijitEnv(gym.Env):
         info["reward_terms"] = {f"{cam}_error": -errors[cam] / 2 for cam in CAMERAS}
         reward = float(sum(info["reward_terms"].values()))
         terminated = self._terminated(errors)
+        if terminated:
+            self._needs_reset = "the episode has ended (terminated=True); call reset() before step()"
         if saccade_index == 0:
             self._primary_error = errors
         info["ground_truth"] = self._ground_truth()
         return self._observe(pixels), reward, terminated, False, info
 
     def render(self):
+        self._check_open()
         if self.render_mode != "rgb_array":
             return None
         return obs_lib.side_by_side(self.head.capture())
 
     def close(self):
+        """Release the head (the real head relaxes its servos). Closing twice is harmless."""
+        self._closed = True
         if getattr(self, "head", None) is not None:
             self.head.close()
             self.head = None
 
+    def __getstate__(self):
+        raise TypeError(
+            "a DijitEnv cannot be copied or pickled: it holds a live MuJoCo simulation (or a serial link "
+            "to the head). Make another with gym.make(id, **kwargs); for vector envs pass env factories "
+            "(gym.make_vec, SubprocVecEnv)"
+        )
+
     # ---- policy helpers -------------------------------------------------------------------
     def motor_values_to_action(self, values) -> np.ndarray:
         """The action that commands `values` (9 motors) from the current state."""
+        self._check_open()
         return self.action_mapping.to_action(values, self.head.state.motor_command)
 
     # ---- internals ------------------------------------------------------------------------
+    def _check_open(self) -> None:
+        if self._closed:
+            raise EnvClosedError("this DijitEnv was closed; make a new one to go on")
+
     def _terminated(self, errors: dict[str, float]) -> bool:
         if self.control == "frame":
             return False
@@ -304,15 +361,10 @@ class DijitEnv(gym.Env):
         if scene is None:
             self._wait_for_target()  # the real head: the experimenter places the marker
             return
-        spec = dict(spec or {})
+        spec = spec or {}  # checked by check_reset_options
         if "position" in spec:
             scene.place_target(spec["position"])
             return
-        unknown = set(spec) - {"amplitude_deg", "direction_deg", "depth_m"}
-        if unknown:
-            raise ValueError(
-                f"unknown target keys {sorted(unknown)}; allowed: amplitude_deg, direction_deg, depth_m, or position"
-            )
         for attempt in range(30):
             if attempt == 1 and self._start == "previous":
                 self.head.home()  # the gaze wandered where no target fits: start from home
@@ -407,10 +459,10 @@ class DijitEnv(gym.Env):
         return sim.ground_truth(cameras=False)
 
     def _step_free(self, action):
-        if not isinstance(action, dict) or set(action) != {"motors", "optics"}:
+        if not isinstance(action, Mapping) or set(action) != {"motors", "optics"}:
             raise ValueError("Dijit/Head-v0 actions are a dict with keys 'motors' (9,) and 'optics' (2, 6)")
-        motors, clipped_m = _check_box_action(action["motors"], self.action_space["motors"])
-        optics, clipped_o = _check_box_action(action["optics"], self.action_space["optics"])
+        motors, clipped_m = check_box_action(action["motors"], self.action_space["motors"])
+        optics, clipped_o = check_box_action(action["optics"], self.action_space["optics"])
         values = self.action_mapping.to_motor_values(motors, self.head.state.motor_command)
         for cam, row in zip(CAMERAS, optics):
             self.head.set_optics(cam, obs_lib.optics_from_action(row))
@@ -437,24 +489,3 @@ def _open_head(backend, build, image_size, port, hardware_kwargs, head_kwargs) -
     from hw_bridge import open_hardware_head
 
     return open_hardware_head(port=port, image_size=tuple(image_size), **(hardware_kwargs or {}))
-
-
-def _check_choice(name: str, value, allowed: tuple) -> None:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
-
-
-def _check_box_action(action, space: spaces.Box) -> tuple[np.ndarray, bool]:
-    """The action as float64 in [-1, 1] (every action Box here spans that), and whether it was clipped."""
-    try:
-        arr = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"action must be numbers of shape {space.shape}, got {action!r}") from None
-    if arr.shape != space.shape:
-        raise ValueError(f"action must have shape {space.shape}, got {arr.shape}")
-    top, bottom = float(arr.max()), float(arr.min())
-    if not (math.isfinite(top) and math.isfinite(bottom)):
-        raise ValueError(f"action must be finite, got {arr}")
-    if -1.0 <= bottom and top <= 1.0:
-        return arr, False
-    return np.minimum(np.maximum(arr, -1.0), 1.0), True

@@ -70,8 +70,12 @@ def side_by_side(images: dict, gap: int = 4) -> np.ndarray:
     return np.concatenate([frames[0], spacer, frames[1]], axis=1)
 
 
-def _log_span(a: float, lo: float, hi: float) -> float:
-    return float(np.exp(np.log(lo) + (a + 1) / 2 * (np.log(hi) - np.log(lo))))
+def _span(a: float, lo: float, hi: float, log: bool) -> float:
+    """-1..1 onto [lo, hi], linearly or on a log scale. Clipped after the map: at a = +/-1 the
+    floating-point arithmetic may land an ulp outside the range that OpticalSettings enforces."""
+    t = (float(a) + 1.0) / 2.0
+    value = float(np.exp(np.log(lo) + t * (np.log(hi) - np.log(lo)))) if log else lo + t * (hi - lo)
+    return min(max(value, lo), hi)
 
 
 def optics_from_action(row: np.ndarray) -> OpticalSettings:
@@ -79,8 +83,8 @@ def optics_from_action(row: np.ndarray) -> OpticalSettings:
     linear in dB, white-balance gains on a log scale."""
     s = OpticalSettings
     return OpticalSettings(
-        focus_m=_log_span(row[0], *s.FOCUS_RANGE),
-        exposure_ms=_log_span(row[1], *s.EXPOSURE_RANGE),
-        gain_db=float(s.GAIN_RANGE[0] + (row[2] + 1) / 2 * (s.GAIN_RANGE[1] - s.GAIN_RANGE[0])),
-        white_balance=tuple(_log_span(x, *s.WB_RANGE) for x in row[3:6]),
+        focus_m=_span(row[0], *s.FOCUS_RANGE, log=True),
+        exposure_ms=_span(row[1], *s.EXPOSURE_RANGE, log=True),
+        gain_db=_span(row[2], *s.GAIN_RANGE, log=False),
+        white_balance=tuple(_span(x, *s.WB_RANGE, log=True) for x in row[3:6]),
     )

@@ -17,6 +17,10 @@ PAPER_BINS_DEG = ((0.0, 6.0), (6.0, 12.0), (12.0, 19.0))  # upper edge: the pape
 PAPER_BIN_PROBS = (0.58, 0.27, 0.15)
 PAPER_START_HOME_PROB = 91 / 175  # 91 of 175 trials started from home, 84 from the last fixation
 BIN_LABELS = ("0-6", "6-12", "12+")
+# The amplitudes (from the gaze) and marker depths (from the eyes) a target may be placed at:
+# estimates, wider than the paper's trials (largest saccade 19.08 deg).
+AMPLITUDE_RANGE_DEG = (0.0, 30.0)
+DEPTH_RANGE_M = (0.2, 10.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,11 +35,13 @@ class TargetDistribution:
     def __post_init__(self):
         if len(self.bins_deg) != len(self.bin_probs) or not np.isclose(sum(self.bin_probs), 1.0):
             raise ValueError(f"bin_probs must match bins_deg and sum to 1, got {self.bin_probs}")
+        amp_lo, amp_hi = AMPLITUDE_RANGE_DEG
         for lo, hi in self.bins_deg:
-            if not 0 <= lo < hi <= 30:
-                raise ValueError(f"amplitude bins must satisfy 0 <= lo < hi <= 30 deg, got {(lo, hi)}")
-        if not 0.2 <= self.depth_m[0] <= self.depth_m[1] <= 10:
-            raise ValueError(f"depth_m must be (near, far) within 0.2..10 m, got {self.depth_m}")
+            if not amp_lo <= lo < hi <= amp_hi:
+                raise ValueError(f"amplitude bins must satisfy {amp_lo:g} <= lo < hi <= {amp_hi:g} deg, got {(lo, hi)}")
+        near, far = DEPTH_RANGE_M
+        if not near <= self.depth_m[0] <= self.depth_m[1] <= far:
+            raise ValueError(f"depth_m must be (near, far) within {near:g}..{far:g} m, got {self.depth_m}")
         if not all(0 < r <= 45 for r in self.region_deg):
             raise ValueError(f"region_deg must be two angles in (0, 45], got {self.region_deg}")
 

@@ -24,6 +24,7 @@ from dijit_gym.head import (
     HeadState,
     OpticalSettings,
     check_camera,
+    check_image_size,
     validate_motor_values,
 )
 from dijit_gym.sim.build import BuildParams, make_build
@@ -74,7 +75,7 @@ class SimHead(Head):
         right_eye_delay_s: float = RIGHT_EYE_DELAY_S,
         tick_loop: str | None = None,
     ):
-        width, height = _check_size(image_size)
+        width, height = check_image_size(image_size)
         if target_detector not in TARGET_DETECTORS:
             raise ValueError(f"target_detector must be one of {TARGET_DETECTORS}, got {target_detector!r}")
         if defocus not in (True, False, "auto"):
@@ -249,7 +250,7 @@ class SimHead(Head):
     def capture_resized(self, size: tuple[int, int]) -> dict[str, np.ndarray]:
         """Render both cameras directly at `size` (same field of view, other pixel count)."""
         self._check_open()
-        size = _check_size(size)
+        size = check_image_size(size)
         sensor = self._sensor(size)
         want_depth = self._defocus is True or (self._defocus == "auto" and size[0] >= DEFOCUS_MIN_WIDTH)
         mujoco.mj_camlight(self.model, self.data)
@@ -401,13 +402,3 @@ def _contiguous(indices: np.ndarray) -> slice:
     if not np.array_equal(indices, np.arange(start, start + len(indices))):
         raise ValueError("the servo joints and actuators must be declared consecutively in the MJCF")
     return slice(start, start + len(indices))
-
-
-def _check_size(size) -> tuple[int, int]:
-    try:
-        width, height = (int(s) for s in size)
-    except (TypeError, ValueError):
-        raise ValueError(f"image size must be (width, height), got {size!r}") from None
-    if not (16 <= width <= 1280 and 16 <= height <= 960) or (width, height) != tuple(size):
-        raise ValueError(f"image size must be integers within 16x16 .. 1280x960, got {size!r}")
-    return width, height
