@@ -1,14 +1,20 @@
-"""The compiled tick loop and its numpy reference give the same simulation, bit for bit."""
+"""The compiled tick loop and its numpy reference give the same simulation, bit for bit; where the
+kernel cannot run, heads fall back to the reference with one warning."""
 
+import re
 import shutil
+import warnings
+from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
+import dijit_gym
 from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_LO
-from dijit_gym.sim import SimHead
+from dijit_gym.sim import SimHead, tick_loop
 from dijit_gym.sim.sim_head import RIGHT_EYE_MOTORS
-from dijit_gym.sim.tick_loop import CTickLoop, ServoBank, c_kernel_available
+from dijit_gym.sim.tick_loop import CTickLoop, PythonTickLoop, ServoBank, c_kernel_available
 
 needs_kernel = pytest.mark.skipif(not c_kernel_available(), reason="the C tick loop was not built")
 
@@ -87,3 +93,80 @@ def test_settle_stops_early_once_still_and_runs_to_the_budget_otherwise():
     head._apply_due_commands()
     assert loop.run(3, True, 2, np.radians(6.0)) == 3  # moving fast: runs its whole budget
     head.close()
+
+
+def _short_run(head) -> np.ndarray:
+    """A few saccades and frames; every joint, rotor and IMU value they pass through."""
+    rng = np.random.default_rng(3)
+    rows = []
+    for i in range(6):
+        head.send_motor_command(np.clip(MOTOR_HOME + rng.integers(-15, 16, 9), MOTOR_LO, MOTOR_HI))
+        state = head.tick() if i % 2 else head.settle(max_ticks=40)
+        rows.append(np.concatenate([head.data.qpos, head.data.qvel, state.imu_euler_deg.ravel()]))
+    return np.array(rows)
+
+
+@pytest.fixture
+def fallback_warning_unsent(monkeypatch):
+    """The fallback warns once per process: let this test see its warning."""
+    monkeypatch.setattr(tick_loop, "_FALLBACK_WARNED", False, raising=False)
+    monkeypatch.delenv("DIJIT_TICK_LOOP", raising=False)
+
+
+def _expect_one_fallback_warning(match: str):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        head = SimHead(2, seed=5)  # tick_loop="auto"
+        second = SimHead("nominal")
+    second.close()
+    fallbacks = [w for w in caught if "numpy reference tick loop" in str(w.message)]
+    assert len(fallbacks) == 1, [str(w.message) for w in caught]
+    message = str(fallbacks[0].message)
+    assert "DIJIT_TICK_LOOP=python" in message and re.search(match, message), message
+    assert isinstance(head._loop, PythonTickLoop)
+    return head
+
+
+def test_without_mjmodel_address_auto_falls_back_to_the_reference_with_one_warning(
+    monkeypatch, fallback_warning_unsent
+):
+    reference = SimHead(2, seed=5, tick_loop="python")
+    expected = _short_run(reference)
+    reference.close()
+    monkeypatch.delattr(mujoco.MjModel, "_address")
+    head = _expect_one_fallback_warning("MjModel lack the private `_address`")
+    np.testing.assert_array_equal(_short_run(head), expected)  # the head runs, with the reference's result
+    head.close()
+    assert not c_kernel_available()
+    with pytest.raises(RuntimeError, match="tick_loop='c' cannot run: .*_address"):
+        SimHead("nominal", tick_loop="c")
+
+
+def test_an_untested_mujoco_version_falls_back_naming_the_tested_range(monkeypatch, fallback_warning_unsent):
+    monkeypatch.setattr(mujoco, "__version__", "5.0.0")
+    tested = re.escape(tick_loop.TESTED_MUJOCO_SPEC)
+    head = _expect_one_fallback_warning(r"MuJoCo 5\.0\.0 is outside the range .*" + tested)
+    head.close()
+
+
+def test_a_kernel_that_cannot_be_loaded_falls_back(monkeypatch, fallback_warning_unsent):
+    monkeypatch.setattr(tick_loop, "_KERNEL", None)
+    monkeypatch.setattr(tick_loop, "_KERNEL_MODULE", "dijit_gym.sim._no_such_kernel")
+    head = _expect_one_fallback_warning("was not built")
+    head.close()
+
+
+def test_python_on_request_gives_no_warning(monkeypatch, fallback_warning_unsent):
+    monkeypatch.delattr(mujoco.MjModel, "_address")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        SimHead("nominal", tick_loop="python").close()
+
+
+def test_pyproject_pins_the_mujoco_range_the_kernel_is_tested_with():
+    tomllib = pytest.importorskip("tomllib")
+    with open(Path(dijit_gym.__file__).parents[1] / "pyproject.toml", "rb") as f:
+        dependencies = tomllib.load(f)["project"]["dependencies"]
+    assert f"mujoco{tick_loop.TESTED_MUJOCO_SPEC}" in dependencies
+    lo, hi = tick_loop.TESTED_MUJOCO
+    assert lo <= tick_loop._version_tuple(mujoco.__version__) < hi  # the range holds the installed MuJoCo

@@ -6,8 +6,9 @@ Two implementations of exactly the same arithmetic: `PythonTickLoop` (the refere
 and `CTickLoop`, a C kernel (`_tick_loop.c`, loaded with ctypes) that runs a whole settling
 saccade in one call: MuJoCo's own `mj_step` and `mj_kinematics` are called from C through their
 addresses, on the same model and data. Tests check that both give bit-identical trajectories.
-The C kernel is used when it was compiled (`pip install` builds it); set
-`DIJIT_TICK_LOOP=python` to force the reference.
+The C kernel is used where it can run: compiled (`pip install` builds it), MuJoCo within
+TESTED_MUJOCO, and MjModel/MjData exposing their private `_address`. Elsewhere the reference
+runs, after one warning; set `DIJIT_TICK_LOOP=python` to choose it outright.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import dataclasses
 import glob
 import importlib.util
 import os
+import warnings
 
 import mujoco
 import numpy as np
@@ -24,6 +26,12 @@ import numpy as np
 from dijit_gym.sim.linkage import HeadLinkage, play
 
 IMPLEMENTATIONS = ("auto", "c", "python")
+# The MuJoCo versions the C kernel is tested with, [low, high) as (major, minor); pyproject.toml
+# pins the same range (a test checks that they agree).
+TESTED_MUJOCO = ((4, 1), (5, 0))
+TESTED_MUJOCO_SPEC = f">={TESTED_MUJOCO[0][0]}.{TESTED_MUJOCO[0][1]},<{TESTED_MUJOCO[1][0]}" + (
+    f".{TESTED_MUJOCO[1][1]}" if TESTED_MUJOCO[1][1] else ""
+)
 
 
 @dataclasses.dataclass
@@ -206,25 +214,72 @@ def _c_array(ctype, values):
 def make_tick_loop(bank: ServoBank, joints: JointMap, implementation: str | None = None):
     """The tick loop over `bank` and `joints`: an object with `run(...)` and `update_joints()`.
 
-    implementation: "c", "python" or "auto" (the C kernel where it was built); default: the
-    DIJIT_TICK_LOOP environment variable, else "auto".
+    implementation: "c", "python" or "auto"; default: the DIJIT_TICK_LOOP environment variable,
+    else "auto". "auto" takes the C kernel where it can run (see `c_kernel_unavailable_reason`)
+    and otherwise the numpy reference, with one warning per process saying why; "c" raises
+    RuntimeError where the kernel cannot run.
     """
     choice = implementation or os.environ.get("DIJIT_TICK_LOOP", "auto")
     if choice not in IMPLEMENTATIONS:
         raise ValueError(f"tick loop implementation must be one of {IMPLEMENTATIONS}, got {choice!r}")
-    if choice == "python" or (choice == "auto" and not c_kernel_available()):
+    if choice == "python":
+        return PythonTickLoop(bank, joints)
+    reason = c_kernel_unavailable_reason()
+    if reason is not None and choice == "c":
+        raise RuntimeError(f"tick_loop='c' cannot run: {reason}")
+    if reason is not None:
+        _warn_fallback(reason)
         return PythonTickLoop(bank, joints)
     return CTickLoop(bank, joints)
 
 
 def c_kernel_available() -> bool:
+    return c_kernel_unavailable_reason() is None
+
+
+def c_kernel_unavailable_reason() -> str | None:
+    """Why the C kernel cannot run here, or None when it can: it must be built and loadable, the
+    installed MuJoCo must be in the tested range, and its bindings must expose the (private)
+    `_address` of MjModel and MjData, the pointers the kernel is handed."""
+    version = _version_tuple(mujoco.__version__)
+    if not TESTED_MUJOCO[0] <= version < TESTED_MUJOCO[1]:
+        return f"MuJoCo {mujoco.__version__} is outside the range the C kernel is tested with ({TESTED_MUJOCO_SPEC})"
+    missing = [cls.__name__ for cls in (mujoco.MjModel, mujoco.MjData) if not hasattr(cls, "_address")]
+    if missing:
+        return f"this MuJoCo's {' and '.join(missing)} lack the private `_address` the C kernel needs"
     try:
         _kernel()
-    except OSError:
-        return False
-    return True
+    except (OSError, AttributeError) as exc:  # not built, not loadable, or a stale build
+        return str(exc)
+    return None
 
 
+def _version_tuple(version: str) -> tuple[int, int]:
+    """(major, minor) of a version string such as "3.2.7" or "4.1.0.dev1"; (0, 0) if unreadable."""
+    parts = version.split(".")
+    try:
+        return int(parts[0]), int("".join(c for c in parts[1] if c.isdigit()) or 0)
+    except (IndexError, ValueError):
+        return (0, 0)
+
+
+_FALLBACK_WARNED = False
+
+
+def _warn_fallback(reason: str) -> None:
+    global _FALLBACK_WARNED
+    if _FALLBACK_WARNED:
+        return
+    _FALLBACK_WARNED = True
+    warnings.warn(
+        f"dijit_gym: using the numpy reference tick loop (same results, slower): {reason}. "
+        "Set DIJIT_TICK_LOOP=python to choose it without this warning.",
+        RuntimeWarning,
+        stacklevel=3,
+    )
+
+
+_KERNEL_MODULE = "dijit_gym.sim._tick_loop"
 _KERNEL: tuple | None = None
 
 
@@ -233,7 +288,7 @@ def _kernel() -> tuple[ctypes.CDLL, dict[str, int]]:
     Python loaded)."""
     global _KERNEL
     if _KERNEL is None:
-        spec = importlib.util.find_spec("dijit_gym.sim._tick_loop")
+        spec = importlib.util.find_spec(_KERNEL_MODULE)
         if spec is None or not spec.origin:
             raise OSError("the C tick loop was not built (reinstall dijit-gym with a C compiler)")
         lib = ctypes.CDLL(spec.origin)
