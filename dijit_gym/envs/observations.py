@@ -71,9 +71,12 @@ def side_by_side(images: dict, gap: int = 4) -> np.ndarray:
 
 
 def _span(a: float, lo: float, hi: float, log: bool) -> float:
-    """-1..1 onto [lo, hi], linearly or on a log scale. Clipped after the map: at a = +/-1 the
-    floating-point arithmetic may land an ulp outside the range that OpticalSettings enforces."""
+    """-1..1 onto [lo, hi], linearly or on a log scale; -1 and +1 give lo and hi exactly, and the
+    result is clipped to [lo, hi] (the log map's rounding may land an ulp outside the range that
+    OpticalSettings enforces)."""
     t = (float(a) + 1.0) / 2.0
+    if t <= 0.0 or t >= 1.0:
+        return lo if t <= 0.0 else hi
     value = float(np.exp(np.log(lo) + t * (np.log(hi) - np.log(lo)))) if log else lo + t * (hi - lo)
     return min(max(value, lo), hi)
 
