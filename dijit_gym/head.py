@@ -1,7 +1,8 @@
 """The Head interface: the seam between the simulated and the real DIJIT.
 
-Everything above this module (env, tasks, calibration, evaluation) talks to a `Head` and never
-knows whether it drives the MuJoCo twin or the real head over the serial bridge.
+Everything above this module (env, tasks, calibration, evaluation) drives a `Head` the same way,
+whether it is the MuJoCo twin or the real head over the serial bridge; what only a simulation has
+(its scene, ground truth) they use where a head offers it, and work without it.
 
 Motor values are the servos' own integer units: degrees from the servo's centre (the paper's
 1 deg motor resolution). What the cameras do when a motor moves is the head's business.

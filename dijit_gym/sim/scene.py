@@ -14,7 +14,9 @@ import numpy as np
 from dijit_gym.sim.model import ModelIndex
 
 HIDDEN_POS = np.array([0.0, 0.0, -50.0])
-BOARD_DISTANCE_M = 0.7  # board distance from the eyes (shared/MEASURED.md: covers +/-20 deg)
+# Board distance from the eyes (estimate): near enough that the homography calibration covers
+# the target region, +/-20 deg pan (dijit_gym/envs/targets.py).
+BOARD_DISTANCE_M = 0.7
 
 
 class SimScene:

@@ -57,8 +57,8 @@ class SimHead(Head):
     target_detector: "projection" reports the target's true image position plus detector noise
         (fast, no rendering); "aruco" renders and detects the marker with OpenCV, as the paper.
     defocus: "auto" renders depth for the thin-lens blur only where blur can exceed a pixel.
-    tick_loop: "auto" (the compiled C loop where built), "c" or "python" (the numpy reference);
-        both give identical results.
+    tick_loop: "auto" (the compiled C loop where it can run, else the numpy reference after one
+        warning), "c" or "python" (the numpy reference); both give identical results.
     """
 
     def __init__(
@@ -202,8 +202,10 @@ class SimHead(Head):
         """Tick until every command is applied and every servo has stopped.
 
         The simulation knows its rotors' speeds, so it judges stillness from them (below
-        `tol_deg` per tick) and updates the joints, cameras and IMUs once, at the end; the real
-        head judges it from its IMUs. Same result, several times faster.
+        `tol_deg` per tick) and updates the joints, cameras and IMUs once, at the end: one call
+        into the tick loop instead of a Python loop over ticks. The real head (and `Head.settle`)
+        judges stillness from its IMUs, which may stop a tick or two apart from this, so the
+        servos rest a few thousandths of a degree apart (tests/test_hw_env.py bounds it).
         """
         self._check_open()
         if not (max_ticks >= 1 and still_ticks >= 1):
