@@ -221,8 +221,9 @@ def test_non_real_misshapen_or_non_finite_actions_never_move_the_head(fixation, 
 def test_bad_head_v0_actions_are_refused(head_env, part, value):
     action = {"motors": np.zeros(9, np.float32), "optics": np.zeros((2, 6), np.float32), part: value}
     tick = head_env.unwrapped.head.state.tick
-    with pytest.raises(ValueError, match="real numbers|shape|finite"):
+    with pytest.raises(ValueError, match="real numbers|shape|finite") as caught:
         head_env.step(action)
+    assert "\n" not in str(caught.value)  # one line, even for a (2, 6) array
     assert head_env.unwrapped.head.state.tick == tick
 
 
@@ -297,3 +298,56 @@ def test_copying_a_wrapped_env_is_refused_too():
     with pytest.raises(TypeError, match="cannot be copied or pickled"):
         copy.deepcopy(e)
     e.close()
+
+
+# ---- anything at all: only the documented errors escape ---------------------------------------
+_junk = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**70), 2**70)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.complex_numbers()
+    | st.text(max_size=4),
+    lambda inner: st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=12), inner, max_size=4),
+    max_leaves=12,
+)
+_option_like = st.dictionaries(
+    st.sampled_from(["start", "target", "other"]),
+    st.one_of(
+        _junk,
+        st.sampled_from(["home", "previous"]),
+        st.dictionaries(st.sampled_from(["amplitude_deg", "direction_deg", "depth_m", "position", "x"]), _junk),
+    ),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.one_of(_junk, _option_like))
+def test_reset_options_of_any_shape_raise_only_value_or_type_errors(options):
+    from dijit_gym.envs.validation import check_reset_options
+
+    try:
+        checked = check_reset_options(options)
+    except (ValueError, TypeError) as exc:
+        assert "\n" not in str(exc)
+        return
+    target = checked.get("target") or {}
+    for key, (lo, hi) in {"amplitude_deg": (0, 30), "depth_m": (0.2, 10)}.items():
+        assert key not in target or lo <= target[key] <= hi
+    assert "position" not in target or np.all(np.isfinite(target["position"]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(_junk)
+def test_actions_of_any_shape_raise_only_value_errors_or_come_back_in_the_box(action):
+    from gymnasium import spaces
+
+    from dijit_gym.envs.validation import check_box_action
+
+    space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    try:
+        arr, _ = check_box_action(action, space)
+    except ValueError as exc:
+        assert "\n" not in str(exc)
+        return
+    assert arr.shape == (2,) and arr.dtype == np.float64 and np.all((-1 <= arr) & (arr <= 1))

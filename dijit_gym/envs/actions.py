@@ -63,7 +63,7 @@ class MotorActionMapping:
         a NaN or infinite target raises ValueError instead of reaching the motors."""
         target = self._centre(current) + self._scale * np.asarray(action, dtype=np.float64)
         if not np.all(np.isfinite(target)):
-            raise ValueError(f"action {action!r} gives non-finite motor targets; actions must be finite numbers")
+            raise ValueError(f"non-finite motor targets {target.tolist()}; actions must be finite numbers")
         idx = self._idx
         out = np.array(current, dtype=np.int64)
         out[idx] = np.rint(np.minimum(np.maximum(target, MOTOR_LO[idx]), MOTOR_HI[idx]))

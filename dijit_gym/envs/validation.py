@@ -19,9 +19,15 @@ TARGET_KEYS = ("amplitude_deg", "direction_deg", "depth_m")
 STARTS = ("home", "previous")
 
 
+def brief(value, limit: int = 100) -> str:
+    """A value's repr on one line, cut to `limit` characters (error messages stay one line)."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def check_choice(name: str, value, allowed: tuple) -> None:
     if not isinstance(value, str) or value not in allowed:
-        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+        raise ValueError(f"{name} must be one of {allowed}, got {brief(value)}")
 
 
 def check_real(name: str, value, lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False) -> float:
@@ -33,22 +39,22 @@ def check_real(name: str, value, lo: float = -math.inf, hi: float = math.inf, *,
     else:
         allowed = "a finite number"
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name} must be {allowed}, got {value!r}")
+        raise TypeError(f"{name} must be {allowed}, got {brief(value)}")
     v = float(value)
     if not (math.isfinite(v) and (lo < v if lo_open else lo <= v) and v <= hi):
-        raise ValueError(f"{name} must be {allowed}, got {value!r}")
+        raise ValueError(f"{name} must be {allowed}, got {brief(value)}")
     return v
 
 
 def check_int(name: str, value, lo: int) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < lo:
-        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+        raise ValueError(f"{name} must be an integer >= {lo}, got {brief(value)}")
     return int(value)
 
 
 def check_bool(name: str, value) -> bool:
     if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be True or False, got {value!r}")
+        raise TypeError(f"{name} must be True or False, got {brief(value)}")
     return bool(value)
 
 
@@ -67,12 +73,12 @@ def check_depth_range(value) -> tuple[float, float]:
     try:
         pair = tuple(value)
     except TypeError:
-        raise TypeError(f"target_depth_m must be {allowed}, got {value!r}") from None
+        raise TypeError(f"target_depth_m must be {allowed}, got {brief(value)}") from None
     if len(pair) != 2:
-        raise ValueError(f"target_depth_m must be {allowed}, got {value!r}")
+        raise ValueError(f"target_depth_m must be {allowed}, got {brief(value)}")
     lo, hi = (check_real("target_depth_m", v, near, far) for v in pair)
     if lo > hi:
-        raise ValueError(f"target_depth_m must be {allowed}, got {value!r}")
+        raise ValueError(f"target_depth_m must be {allowed}, got {brief(value)}")
     return lo, hi
 
 
@@ -97,7 +103,7 @@ def check_target_spec(spec) -> dict:
     """A target option: {"amplitude_deg", "direction_deg", "depth_m"} (any subset) or {"position"}."""
     shapes = "{'amplitude_deg', 'direction_deg', 'depth_m'} (any of them) or {'position': (x, y, z)}"
     if not isinstance(spec, Mapping):
-        raise TypeError(f"reset option 'target' must be a dict {shapes}, got {spec!r}")
+        raise TypeError(f"reset option 'target' must be a dict {shapes}, got {brief(spec)}")
     keys = set(spec)
     if "position" in keys:
         if keys != {"position"}:
@@ -107,7 +113,7 @@ def check_target_spec(spec) -> dict:
         except ValueError:
             position = np.asarray(None)
         if position.shape != (3,) or position.dtype.kind not in "iuf" or not np.all(np.isfinite(position)):
-            raise ValueError(f"target position must be 3 finite numbers (x, y, z world metres), got {position!r}")
+            raise ValueError(f"target position must be 3 finite numbers (x, y, z world metres), got {brief(position)}")
         return {"position": position.astype(np.float64)}
     unknown = keys - set(TARGET_KEYS)
     if unknown:
@@ -130,15 +136,15 @@ def check_box_action(action, space: spaces.Box) -> tuple[np.ndarray, bool]:
     try:
         arr = np.asarray(action)
     except ValueError:  # a ragged nesting
-        raise ValueError(f"action must be {expected}, got {action!r}") from None
+        raise ValueError(f"action must be {expected}, got {brief(action)}") from None
     if arr.dtype.kind not in "iuf":
-        raise ValueError(f"action must be {expected}, got {action!r} (dtype {arr.dtype})")
+        raise ValueError(f"action must be {expected}, got dtype {arr.dtype}: {brief(action)}")
     if arr.shape != space.shape:
         raise ValueError(f"action must have shape {space.shape}, got {arr.shape}")
     arr = arr.astype(np.float64)
     top, bottom = float(arr.max()), float(arr.min())
     if not (math.isfinite(top) and math.isfinite(bottom)):
-        raise ValueError(f"action must be finite, got {arr}")
+        raise ValueError(f"action must be finite numbers, got {brief(arr)}")
     if -1.0 <= bottom and top <= 1.0:
         return arr, False
     return np.minimum(np.maximum(arr, -1.0), 1.0), True
