@@ -351,3 +351,16 @@ def test_actions_of_any_shape_raise_only_value_errors_or_come_back_in_the_box(ac
         assert "\n" not in str(exc)
         return
     assert arr.shape == (2,) and arr.dtype == np.float64 and np.all((-1 <= arr) & (arr <= 1))
+
+
+def test_the_docstring_states_the_ranges_the_code_enforces():
+    from dijit_gym.envs.actions import MAX_DELTA_LIMIT_DEG
+    from dijit_gym.envs.targets import AMPLITUDE_RANGE_DEG, DEPTH_RANGE_M
+
+    doc = " ".join(dijit_env.__doc__.split())  # line breaks do not matter
+    assert f"in (0, {MAX_DELTA_LIMIT_DEG:g}] deg" in doc
+    assert f"`amplitude_deg` in [{AMPLITUDE_RANGE_DEG[0]:g}, {AMPLITUDE_RANGE_DEG[1]:g}]" in doc
+    assert f"`depth_m` in [{DEPTH_RANGE_M[0]:g}, {DEPTH_RANGE_M[1]:g}] m" in doc
+    assert f"within {DEPTH_RANGE_M[0]:g}..{DEPTH_RANGE_M[1]:g} m" in doc
+    for name in ("ResetNeededError", "EnvClosedError"):
+        assert issubclass(getattr(dijit_env, name), RuntimeError) and f"`{name}`" in doc
