@@ -344,7 +344,8 @@ class VirtualTeensy:
             for frame in frames:
                 if frame_type(frame) == p.MsgType.SET_TARGETS:
                     packet = p.cobs_decode(frame[:-1])
-                    self.cmd_rx_times[packet[2] | packet[3] << 8] = now
+                    if len(packet) >= p.HEADER.size:  # a damaged frame may be shorter
+                        self.cmd_rx_times[packet[2] | packet[3] << 8] = now
         frames = self.faults.apply("rx", frames)
         now_us = self._now_us()
         out: list[bytes] = []

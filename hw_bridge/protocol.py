@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import operator
 import struct
 from typing import ClassVar
 
@@ -98,11 +99,30 @@ class Message:
         return ""
 
 
+def _integer(value, what: str) -> int:
+    """An integer field (int or numpy integer), else ProtocolError: never a silent truncation."""
+    try:
+        return operator.index(value)
+    except TypeError as exc:
+        raise ProtocolError(f"{what} must be an integer, got {value!r}") from exc
+
+
 def _motors(values) -> tuple[int, ...]:
-    out = tuple(int(v) for v in values)
+    try:
+        out = tuple(_integer(v, "a motor value") for v in values)
+    except TypeError as exc:  # not iterable
+        raise ProtocolError(f"need {N_MOTORS} motor values, got {values!r}") from exc
     if len(out) != N_MOTORS:
         raise ProtocolError(f"need {N_MOTORS} motor values, got {len(out)}")
     return out
+
+
+def _enum(kind: type[enum.IntEnum], value) -> enum.IntEnum:
+    try:
+        return kind(value)
+    except (ValueError, TypeError) as exc:
+        allowed = ", ".join(f"{m.value} {m.name}" for m in kind)
+        raise ProtocolError(f"unknown {kind.__name__} {value!r} (allowed: {allowed})") from exc
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,7 +232,7 @@ class State(Message):
     def __post_init__(self):
         object.__setattr__(self, "applied", _motors(self.applied))
         object.__setattr__(self, "target", _motors(self.target))
-        object.__setattr__(self, "flags", StateFlag(self.flags))
+        object.__setattr__(self, "flags", StateFlag(_integer(self.flags, "STATE flags")))
 
     def fields(self):
         return (
@@ -244,8 +264,14 @@ class Imu(Message):
     sensor_time_us: int
 
     def __post_init__(self):
-        object.__setattr__(self, "euler_deg", tuple(float(v) for v in self.euler_deg))
-        object.__setattr__(self, "accuracy", tuple(int(v) for v in self.accuracy))
+        try:
+            if any(isinstance(v, (str, bytes)) for v in self.euler_deg):
+                raise TypeError("text is not an angle")
+            euler = tuple(float(v) for v in self.euler_deg)
+        except (TypeError, ValueError) as exc:
+            raise ProtocolError(f"IMU angles must be real numbers, got {self.euler_deg!r}") from exc
+        object.__setattr__(self, "euler_deg", euler)
+        object.__setattr__(self, "accuracy", tuple(_integer(v, "an IMU accuracy") for v in self.accuracy))
         if len(self.euler_deg) != 6 or len(self.accuracy) != 2:
             raise ProtocolError("IMU needs 6 angles and 2 accuracies")
 
@@ -281,10 +307,7 @@ class Nack(Message):
     code: NackCode
 
     def __post_init__(self):
-        try:
-            object.__setattr__(self, "code", NackCode(self.code))
-        except ValueError as exc:
-            raise ProtocolError(f"unknown NACK code {self.code}") from exc
+        object.__setattr__(self, "code", _enum(NackCode, self.code))
 
     def fields(self):
         return (self.seq, self.msg_type, int(self.code))
@@ -303,7 +326,9 @@ class Log(Message):
     message: str
 
     def __post_init__(self):
-        object.__setattr__(self, "level", LogLevel(self.level))
+        object.__setattr__(self, "level", _enum(LogLevel, self.level))
+        if not isinstance(self.message, str):
+            raise ProtocolError(f"a LOG message is text, got {self.message!r}")
 
     def fields(self):
         return (int(self.level),)
@@ -327,6 +352,10 @@ class Info(Message):
     n_motors: int
     tick_period_us: int
     build_id: str
+
+    def __post_init__(self):
+        if not isinstance(self.build_id, str):
+            raise ProtocolError(f"an INFO build id is text, got {self.build_id!r}")
 
     def fields(self):
         return (
@@ -384,7 +413,7 @@ def encode_packet(message: Message, seq: int, version: int = PROTOCOL_VERSION) -
     """header + body + CRC (before COBS)."""
     try:
         body = message.FORMAT.pack(*message.fields())
-    except struct.error as exc:
+    except (struct.error, OverflowError, TypeError, ValueError) as exc:
         raise ProtocolError(f"{type(message).__name__} does not fit its wire format: {exc}") from exc
     if message.TEXT_TAIL:
         body += message.text().encode("utf-8", "replace")[:MAX_TEXT]
@@ -412,7 +441,8 @@ def split_packet(packet: bytes) -> tuple[int, int, int, bytes]:
 
 
 def decode_body(msg_type: int, body: bytes) -> Message:
-    """A message body of a known type -> Message; raises ProtocolError."""
+    """A message body of a known type -> Message; raises ProtocolError (and nothing else) for
+    any bytes: an unknown type, a wrong length, a field value the message does not allow."""
     cls = MESSAGES.get(msg_type)
     if cls is None:
         raise ProtocolError(f"unknown message type 0x{msg_type:02x}")
@@ -420,7 +450,12 @@ def decode_body(msg_type: int, body: bytes) -> Message:
     if len(body) < size or (not cls.TEXT_TAIL and len(body) != size):
         raise ProtocolError(f"{cls.__name__} body of {len(body)} bytes, expected {size}")
     text = body[size:].decode("utf-8", "replace") if cls.TEXT_TAIL else ""
-    return cls.from_fields(cls.FORMAT.unpack_from(body), text)
+    try:
+        return cls.from_fields(cls.FORMAT.unpack_from(body), text)
+    except ProtocolError:
+        raise
+    except (ValueError, TypeError, OverflowError) as exc:  # a field the message refuses: still the peer's fault
+        raise ProtocolError(f"{cls.__name__} with a value it does not allow: {exc}") from exc
 
 
 def decode_packet(packet: bytes) -> Frame:

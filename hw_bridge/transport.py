@@ -1,11 +1,14 @@
 """Serial transport to the Teensy: pyserial, a reader thread, heartbeats, reconnection.
 
-The reader thread decodes frames, checks the device's sequence numbers (gaps, duplicates,
+The reader thread decodes frames (a frame that breaks the protocol in any way is counted and
+dropped, never raised), checks the device's sequence numbers (gaps, duplicates,
 out-of-order frames are counted; the last two are dropped), matches ACK/NACK/INFO to pending
 requests, forwards LOG lines to the `hw_bridge.device` logger and hands everything else to
 `on_frame`. It also sends a HEARTBEAT when the host has sent nothing for `heartbeat_s`, so the
 device's watchdog only fires when the host process or the link is gone. When the port fails it
-reopens it until `reconnect_timeout_s` has passed. All timeouts use time.monotonic().
+reopens it until `reconnect_timeout_s` has passed; an unexpected error in the reader is handled
+the same way (link down, reopened), and a reader that ends for good marks the link failed. All
+timeouts use time.monotonic().
 """
 
 from __future__ import annotations
@@ -66,6 +69,8 @@ class LinkStats:
     disconnects: int = 0
     reconnects: int = 0
     dropped_tx: int = 0  # frames not written because the link was down
+    handler_errors: int = 0  # on_frame raised (logged; the frame is lost to the handler only)
+    reader_errors: int = 0  # the reader itself failed and the link was reopened
 
     @property
     def rx_faults(self) -> int:
@@ -248,24 +253,48 @@ class SerialTransport:
 
     # ---- receiving --------------------------------------------------------------------------
     def _reader(self) -> None:
+        """The reader thread. Nothing a peer sends ends it: bad frames are counted, a handler's
+        error is logged and counted. Any other error marks the link down and reopens it; and if
+        the thread ends for good (not by close()) the link is marked failed, so no caller waits
+        on a link that nobody reads."""
+        try:
+            while not self._stop.is_set():
+                try:
+                    self._pump()
+                except Exception as exc:  # a bug, not a fault of the peer: reconnect, as for a lost link
+                    self.stats.reader_errors += 1
+                    log.error("serial reader %s failed (%r): reopening the link", self.port, exc, exc_info=True)
+                    self._lost(exc)
+                    self._stop.wait(self.config.reconnect_interval_s)
+        finally:
+            if not self._stop.is_set():
+                log.error("serial reader %s ended: the link is marked failed", self.port)
+                with self._state_lock:
+                    self._close_port()
+                    self._failed = True
+                    self._link_up.notify_all()
+                for slot in list(self._pending.values()):
+                    slot.event.set()
+
+    def _pump(self) -> None:
+        """One pass of the reader: reopen or read, decode, dispatch, heartbeat."""
         import serial
 
-        while not self._stop.is_set():
-            ser = self._serial
-            if ser is None:
-                self._try_reopen()
-                continue
-            try:
-                data = ser.read(max(1, ser.in_waiting))
-            except (serial.SerialException, OSError, TypeError) as exc:
-                self._lost(exc)
-                continue
-            if data:
-                now = time.perf_counter()
-                self.stats.bytes_rx += len(data)
-                for item in self._decoder.feed(data):
-                    self._dispatch(item, now)
-            self._maybe_heartbeat()
+        ser = self._serial
+        if ser is None:
+            self._try_reopen()
+            return
+        try:
+            data = ser.read(max(1, ser.in_waiting))
+        except (serial.SerialException, OSError, TypeError) as exc:
+            self._lost(exc)
+            return
+        if data:
+            now = time.perf_counter()
+            self.stats.bytes_rx += len(data)
+            for item in self._decoder.feed(data):
+                self._dispatch(item, now)
+        self._maybe_heartbeat()
 
     def _maybe_heartbeat(self) -> None:
         hb = self.config.heartbeat_s
@@ -319,7 +348,11 @@ class SerialTransport:
             self.device_log.append(msg)
             device_log.log(_LOG_LEVELS[msg.level], "%s: %s", self.port, msg.message)
         if self.on_frame is not None:
-            self.on_frame(item, t_rx)
+            try:
+                self.on_frame(item, t_rx)
+            except Exception as exc:  # the handler's bug must not end the reader
+                self.stats.handler_errors += 1
+                log.error("frame handler failed on %s: %r", type(msg).__name__, exc, exc_info=True)
 
     def _resolve(self, key, frame: p.Frame) -> None:
         slot = self._pending.get(key)

@@ -79,6 +79,37 @@ def random_message(rng: random.Random) -> p.Message:
     return rng.choice(makers)()
 
 
+def reframe(packet: bytes) -> bytes:
+    """A packet (CRC included, maybe wrong) with its CRC recomputed, COBS-encoded and delimited:
+    whatever the packet says, it passes the framing and CRC checks."""
+    inner = packet[: -p.CRC.size] if len(packet) >= p.CRC.size else packet
+    return b"\x00" + framing.cobs_encode(inner + p.CRC.pack(framing.crc16(inner))) + b"\x00"
+
+
+def valid_crc_mutant(message: p.Message, seq: int, rng: random.Random) -> bytes:
+    """A real frame of `message` with its inner bytes mutated (flips, replacements, insertions,
+    deletions, truncation), then re-checksummed and re-framed, so the mutant reaches the decoders."""
+    packet = bytearray(p.encode_packet(message, seq)[: -p.CRC.size])
+    for _ in range(rng.randint(1, 4)):
+        op = rng.choice(("flip", "set", "insert", "delete", "truncate", "type", "level"))
+        i = rng.randrange(len(packet) + 1)
+        if op == "flip" and i < len(packet):
+            packet[i] ^= 1 << rng.randrange(8)
+        elif op == "set" and i < len(packet):
+            packet[i] = rng.choice((0x00, 0xFF, 0x7F, 0x80, rng.randrange(256)))
+        elif op == "insert":
+            packet[i:i] = bytes(rng.randrange(256) for _ in range(rng.randint(1, 8)))
+        elif op == "delete" and i < len(packet):
+            del packet[i : i + rng.randint(1, 4)]
+        elif op == "truncate":
+            del packet[i:]
+        elif op == "type" and len(packet) > 1:
+            packet[1] = rng.choice(list(p.MsgType) + [0x00, 0x09, 0x80, 0x87, 0xFF])
+        elif op == "level" and len(packet) > p.HEADER.size:  # the first body byte: LOG's level
+            packet[p.HEADER.size] = rng.randrange(256)
+    return reframe(bytes(packet) + b"\x00\x00")
+
+
 def vector_lines(seed: int = 0, n_random: int = 300) -> list[str]:
     rng = random.Random(seed)
     lines = [f"# DIJIT protocol v{p.PROTOCOL_VERSION} test vectors from hw_bridge/vectors.py (seed {seed})"]

@@ -1,5 +1,6 @@
 """The firmware's portable C++ core, compiled with g++, against the Python codec and device logic."""
 
+import random
 import shutil
 import struct
 import subprocess
@@ -15,8 +16,13 @@ SKETCH = FIRMWARE / "dijit_teensy"
 pytestmark = pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++")
 
 
+SANITIZERS = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]
+
+
 @pytest.fixture(scope="module")
 def harness(tmp_path_factory) -> Path:
+    """The harness, built with AddressSanitizer and UBSan where this g++ has them (a memory or
+    undefined-behaviour error then fails the run), else without."""
     exe = tmp_path_factory.mktemp("firmware") / "harness"
     cmd = [
         "g++",
@@ -31,7 +37,8 @@ def harness(tmp_path_factory) -> Path:
         str(SKETCH / "dijit_protocol.cpp"),
         str(SKETCH / "dijit_device.cpp"),
     ]
-    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    if subprocess.run(cmd[:1] + SANITIZERS + cmd[1:], capture_output=True, text=True).returncode != 0:
+        subprocess.run(cmd, check=True, capture_output=True, text=True)
     return exe
 
 
@@ -281,3 +288,50 @@ def test_cpp_device_core_does_what_the_python_twin_does_byte_for_byte(harness):
             flags |= f.message.flags
     assert flags == p.StateFlag(0xFF)  # every flag was raised at least once
     assert any(c.startswith("drive 5 5 0") for calls, _ in py for c in calls)  # step cap of 5
+
+
+def fuzz_script(seed: int, n: int = 1500) -> list[str]:
+    """A session opened properly, then valid-CRC mutants of host and device frames, raw noise and
+    good commands, with ticks between: the input a broken or hostile host could send."""
+    rng = random.Random(seed)
+    t, lines = 0, []
+
+    def rx(data: bytes):
+        nonlocal t
+        t += rng.randint(100, 20000)
+        lines.append(f"rx {t % 2**32} {data.hex()}")
+
+    rx(p.encode_frame(p.GetInfo(), 0))
+    rx(p.encode_frame(p.Enable(), 1))
+    seq = 2
+    for _ in range(n):
+        kind = rng.random()
+        if kind < 0.6:
+            rx(vectors.valid_crc_mutant(vectors.random_message(rng), rng.randrange(65536), rng))
+        elif kind < 0.75:
+            rx(bytes(rng.randrange(256) for _ in range(rng.randint(1, 300))))
+        elif kind < 0.9:
+            rx(p.encode_frame(p.SetTargets(tuple(rng.randint(-32768, 32767) for _ in range(9))), seq))
+            seq = (seq + 1) & 0xFFFF
+        else:
+            t += 16667
+            lines.append(f"tick {t % 2**32} {rng.randint(0, 70000)}")
+    return lines
+
+
+def test_cpp_device_core_survives_mutants_and_noise_exactly_like_the_python_twin(harness):
+    """Fuzzing the firmware: no crash (the sanitizers watch memory), and every answer, servo
+    output and counter the same as the Python core's, whose outputs the host can decode."""
+    script = fuzz_script(seed=9)
+    py, cpp = python_transcript(script), cpp_transcript(harness, script)
+    assert len(py) == len(cpp) == len(script)
+    for line, a, b in zip(script, py, cpp, strict=True):
+        assert a == b, f"after `{line[:60]}`:\n python {a}\n c++    {b}"
+    frames = [p.decode_frame(bytes.fromhex(f.split()[1])) for _, fs in py for f in fs]
+    nacks = {f.message.code for f in frames if isinstance(f.message, p.Nack)}
+    assert {p.NackCode.BAD_LENGTH, p.NackCode.UNKNOWN_TYPE, p.NackCode.BAD_VERSION} <= nacks
+    for calls, _ in py:
+        for c in calls:
+            if c.startswith("drive"):
+                values = [int(v) for v in c.split()[1:]]
+                assert all(device.HARD_LO[i] <= v <= device.HARD_HI[i] for i, v in enumerate(values)), c

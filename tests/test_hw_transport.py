@@ -164,3 +164,130 @@ def test_open_fails_with_a_named_error_for_a_missing_port(tmp_path):
     t = SerialTransport(str(tmp_path / "nothing"))
     with pytest.raises(LinkLostError, match="cannot open"):
         t.open(timeout_s=0.1)
+
+
+# ---- the reader thread survives the peer, and a reader failure is never silent ----------------
+def bad_log_frame(level: int = 9, seq: int = 1) -> bytes:
+    """A CRC-valid LOG frame with a log level the protocol does not have (issue 9, defect 1)."""
+    packet = p.HEADER.pack(p.PROTOCOL_VERSION, p.MsgType.LOG, seq) + bytes([level]) + b"x"
+    return p.cobs_encode(packet + p.CRC.pack(p.crc16(packet))) + b"\x00"
+
+
+def wait_for(predicate, timeout=1.0):
+    deadline = time.monotonic() + timeout
+    while not predicate() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return predicate()
+
+
+def test_a_frame_with_an_unknown_log_level_is_counted_and_the_link_lives_on(far, transport):
+    seen = []
+    transport.on_frame = lambda frame, t: seen.append(frame.seq)
+    os.write(far.master, bad_log_frame(9, 1))
+    far.send(p.Log(p.LogLevel.INFO, "still here"), 2)
+    assert wait_for(lambda: seen == [2])
+    assert transport.stats.protocol_errors == 1 and transport.connected and not transport.failed
+    assert transport._thread.is_alive()
+
+
+def test_a_failing_frame_handler_is_counted_and_the_reader_goes_on(far, transport):
+    seen = []
+
+    def handler(frame, t):
+        if frame.seq == 1:
+            raise RuntimeError("handler bug")
+        seen.append(frame.seq)
+
+    transport.on_frame = handler
+    far.send(p.Heartbeat(), 1)
+    far.send(p.Heartbeat(), 2)
+    assert wait_for(lambda: seen == [2])
+    assert transport.stats.handler_errors == 1 and transport.connected
+
+
+class _FailingDecoder:
+    """Wraps the transport's decoder and raises once: a bug inside the reader thread itself."""
+
+    def __init__(self, inner, error: BaseException):
+        self.inner, self.error, self.raised = inner, error, False
+
+    def feed(self, data):
+        if not self.raised:
+            self.raised = True
+            raise self.error
+        return self.inner.feed(data)
+
+    def reset(self):
+        self.inner.reset()
+
+
+def test_an_error_inside_the_reader_takes_the_link_down_and_it_reconnects(far, transport, caplog):
+    gen = transport.generation
+    transport._decoder = _FailingDecoder(transport._decoder, RuntimeError("injected reader bug"))
+    with caplog.at_level(logging.ERROR, logger="hw_bridge.transport"):
+        far.send(p.Heartbeat(), 1)
+        assert wait_for(lambda: transport.generation == gen + 1)
+    assert "injected reader bug" in caplog.text
+    s = transport.stats
+    assert (s.reader_errors, s.disconnects, s.reconnects) == (1, 1, 1)
+    seen = []
+    transport.on_frame = lambda frame, t: seen.append(frame.seq)
+    far.send(p.Heartbeat(), 7)  # the reopened link reads again
+    assert wait_for(lambda: seen == [7])
+    transport.send(p.Heartbeat())
+    assert isinstance(far.frames()[0].message, p.Heartbeat)
+
+
+class _ReaderKilled(BaseException):
+    """Not an Exception: it ends the reader thread, as nothing the reader catches would."""
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_a_reader_thread_that_dies_marks_the_link_failed(far, transport):
+    transport._decoder = _FailingDecoder(transport._decoder, _ReaderKilled())
+    far.send(p.Heartbeat(), 1)
+    transport._thread.join(1.0)
+    assert not transport._thread.is_alive()
+    assert transport.failed and not transport.connected
+    t0 = time.monotonic()
+    with pytest.raises(LinkLostError):  # at once: no caller waits on a link nobody reads
+        transport.request(p.Enable(), timeout_s=0.05)
+    assert time.monotonic() - t0 < 0.5
+
+
+@pytest.fixture(scope="module")
+def emulated():
+    """A HardwareHead on a virtual Teensy (SimHead behind a real pty)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from dijit_gym.sim import SimHead
+    from hw_bridge.cameras import NoCameras
+    from hw_bridge.emulator import VirtualTeensy
+    from hw_bridge.head import HardwareHead
+
+    sim = SimHead("nominal")
+    with VirtualTeensy(sim) as teensy, HardwareHead(teensy.port, NoCameras(sim.image_size)) as head:
+        yield head, teensy
+    sim.close()
+
+
+def test_the_head_rides_out_a_bad_log_frame_from_the_virtual_teensy(emulated):
+    head, teensy = emulated
+    head.tick()
+    errors = head.transport.stats.protocol_errors
+    teensy._write([bad_log_frame(9, 60000)])  # the device sends it, as a faulty firmware would
+    for k in range(10):
+        head.send_motor_command([k, 0, 0, k, 0, 0, 0, 0, 0])
+        assert head.tick().motor_applied[0] == k
+    assert head.transport.stats.protocol_errors == errors + 1 and teensy.audit.unsafe == 0
+
+
+def test_the_head_rides_out_a_reader_failure_over_the_virtual_teensy(emulated):
+    head, teensy = emulated
+    head.tick()
+    gen, errors = head.transport.generation, head.transport.stats.reader_errors
+    head.transport._decoder = _FailingDecoder(head.transport._decoder, RuntimeError("injected reader bug"))
+    assert wait_for(lambda: head.transport.generation == gen + 1, timeout=2.0)
+    for k in range(5):  # the head repeats its handshake on the reopened link, then goes on
+        head.send_motor_command([-k, 0, 0, -k, 0, 0, 0, 0, 0])
+        assert head.tick().motor_applied[0] == -k
+    assert head.transport.stats.reader_errors == errors + 1 and teensy.audit.unsafe == 0

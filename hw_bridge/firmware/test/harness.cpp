@@ -115,10 +115,10 @@ size_t fields_body(uint8_t type, const std::vector<std::string>& f, uint8_t* bod
     case kNack: { Nack m; m.seq = (uint16_t)num(f, k); m.msg_type = (uint8_t)num(f, k); m.code = (uint8_t)num(f, k);
       return encode_body(m, body); }
     case kLog: { Log m; m.level = (uint8_t)num(f, k); auto t = unhex(f[k].substr(1)); m.len = t.size();
-      memcpy(m.text, t.data(), t.size()); return encode_body(m, body); }
+      if (!t.empty()) { memcpy(m.text, t.data(), t.size()); } return encode_body(m, body); }
     case kInfo: { Info m; m.protocol_version = (uint8_t)num(f, k); m.fw_major = (uint8_t)num(f, k);
       m.fw_minor = (uint8_t)num(f, k); m.n_motors = (uint8_t)num(f, k); m.tick_period_us = (uint16_t)num(f, k);
-      auto t = unhex(f[k].substr(1)); m.len = t.size(); memcpy(m.build_id, t.data(), t.size());
+      auto t = unhex(f[k].substr(1)); m.len = t.size(); if (!t.empty()) { memcpy(m.build_id, t.data(), t.size()); }
       return encode_body(m, body); }
     default: return 0;
   }
@@ -165,7 +165,7 @@ int check_vectors(const char* path) {
       auto d = unhex(f[0]);
       std::vector<uint8_t> enc(d.size() + d.size() / 254 + 2), dec(enc.size() + 1);
       size_t len = cobs_encode(d.data(), d.size(), enc.data()), dn = 0;
-      bool ok = cobs_decode(enc.data(), len, dec.data(), &dn) && dn == d.size() && !memcmp(dec.data(), d.data(), dn);
+      bool ok = cobs_decode(enc.data(), len, dec.data(), &dn) && dn == d.size() && (dn == 0 || !memcmp(dec.data(), d.data(), dn));
       got = hex(enc.data(), len) + (ok ? "" : " roundtrip-failed"); want = f[1];
     } else if (kind == "msg") {
       uint8_t type = (uint8_t)strtoul(f[0].c_str(), nullptr, 16);
