@@ -1,7 +1,7 @@
 """Motor-command safety, in one place: every command to the real head passes `MotorSafety.check`.
 
-It rejects what cannot be made safe (NaN, infinities, wrong shape, non-integers), clamps to the
-limits, caps the change per 60 Hz tick, logs every clamp and returns what will actually be sent.
+It rejects what cannot be made safe (NaN, infinities, values beyond the wire's int16, wrong
+shape or types, non-integers), clamps to the limits, caps the change per 60 Hz tick, logs every clamp and returns what will actually be sent.
 The same limits go to the firmware (SET_LIMITS), which enforces them again on the device.
 """
 
@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import numbers
 
 import numpy as np
 
@@ -21,6 +22,7 @@ log = logging.getLogger("hw_bridge.safety")
 # Servo no-load speeds at 4.8 V (datasheets, as in dijit_gym/sim/servo.py): MG90S 0.10 s/60 deg,
 # HS-422 0.21 s/60 deg, 20 kg class 0.16 s/60 deg.
 SERVO_SPEED_DPS = {"MG90S": 600.0, "HS-422": 60 / 0.21, "20kg": 60 / 0.16}
+WIRE_MAX = 32767  # SET_TARGETS carries int16 servo degrees
 # The command may lead the servo by at most this many ticks of its fastest travel: faster than the
 # servo can follow (so a saccade is not slowed), but never a jump across the whole range.
 STEP_LEAD_TICKS = 3
@@ -102,26 +104,63 @@ class MotorSafety:
         self.rejected_count = 0  # commands refused outright
 
     def validate(self, values) -> np.ndarray:
-        """Integers of the right shape, or UnsafeCommandError (nothing is sent)."""
+        """Nine integral real numbers within the wire's int16 range, as int64; else
+        UnsafeCommandError and nothing is sent. Refused: text, bytes, complex, bool, None;
+        NaN and infinities; values beyond +/-32767 (1e300, 2**63: garbage, not a far target, so
+        they never move a servo, not even to a limit); non-integers. Values between the limits
+        and +/-32767 are clamped by `clamp`."""
         try:
-            arr = np.asarray(values, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
+            arr = self._as_float_array(values)
+        except UnsafeCommandError:
             self.rejected_count += 1
-            raise UnsafeCommandError(f"motor command must be numbers, got {values!r}") from exc
-        if arr.shape != (N_MOTORS,):
-            self.rejected_count += 1
-            raise UnsafeCommandError(
-                f"motor command must have shape ({N_MOTORS},), one value per motor {MOTOR_NAMES}; got {arr.shape}"
-            )
+            raise
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
             self.rejected_count += 1
             raise UnsafeCommandError(f"motor {MOTOR_NAMES[bad[0]]} is {arr[bad[0]]}: command refused, nothing sent")
+        bad = np.flatnonzero(np.abs(arr) > WIRE_MAX)
+        if bad.size:
+            self.rejected_count += 1
+            raise UnsafeCommandError(
+                f"motor {MOTOR_NAMES[bad[0]]} is {arr[bad[0]]:g}, beyond the wire's +/-{WIRE_MAX}: "
+                "command refused, nothing sent"
+            )
         rounded = np.rint(arr)
         if not np.array_equal(rounded, arr):
             self.rejected_count += 1
             raise UnsafeCommandError(f"motor values are integers (servo degrees); got {arr.tolist()}")
-        return rounded.astype(np.int64)
+        return rounded.astype(np.int64)  # exact: every value is an integer within +/-32767
+
+    @staticmethod
+    def _as_float_array(values) -> np.ndarray:
+        """The command as float64, checking types first: numpy's own conversion would take "5"."""
+        allowed = f"{N_MOTORS} real numbers (int or float, not bool), one per motor"
+        if isinstance(values, (str, bytes)):
+            raise UnsafeCommandError(f"motor command must be {allowed}; got {values!r}")
+        try:
+            arr = np.asarray(values)
+        except (TypeError, ValueError) as exc:
+            raise UnsafeCommandError(f"motor command must be {allowed}; got {values!r}") from exc
+        if arr.shape != (N_MOTORS,):
+            raise UnsafeCommandError(
+                f"motor command must have shape ({N_MOTORS},), one value per motor {MOTOR_NAMES}; got {arr.shape}"
+            )
+        if isinstance(values, np.ndarray) and values.dtype.kind in "iuf":
+            return values.astype(np.float64)
+        if arr.dtype.kind not in "iufO":  # text, bytes, complex, bool, dates
+            kind = {"U": "text", "S": "bytes", "c": "complex", "b": "bool"}.get(arr.dtype.kind, arr.dtype.name)
+            raise UnsafeCommandError(f"motor command must be {allowed}; got {kind} values {values!r}")
+        out = np.empty(N_MOTORS, dtype=np.float64)
+        for i, v in enumerate(values):  # also catches a bool or text mixed into a list of numbers
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+                raise UnsafeCommandError(
+                    f"motor {MOTOR_NAMES[i]} is {v!r} ({type(v).__name__}): motor command must be {allowed}"
+                )
+            try:
+                out[i] = float(v)
+            except OverflowError:  # an int beyond float64: beyond the wire as well
+                out[i] = np.finfo(np.float64).max * (1 if v > 0 else -1)
+        return out
 
     def clamp(self, values) -> tuple[np.ndarray, list[SafetyEvent]]:
         """Validated values clamped to the limits, with one event per clamped motor."""

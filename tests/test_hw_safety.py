@@ -98,3 +98,105 @@ def test_malformed_commands_are_refused(bad):
 def test_limits_cannot_be_widened_or_malformed(kwargs, match):
     with pytest.raises(ValueError, match=match):
         SafetyLimits(**kwargs)
+
+
+# ---- huge values, wrong types (issue 9, defect 2) ---------------------------------------------
+BEYOND_THE_WIRE = [1e300, -1e300, 2**63, -(2**63), 2**64 + 5, 10**400, 32768, -32768, 1e5]
+
+
+@pytest.mark.parametrize("huge", BEYOND_THE_WIRE, ids=lambda v: repr(v)[:12])
+def test_values_beyond_the_wire_are_refused_never_wrapped_or_clamped(huge):
+    """1e300 once became -66 (float64 -> int64 wrapped before clipping): refused, nothing sent."""
+    safety = MotorSafety()
+    with pytest.raises(UnsafeCommandError, match="left_pan.*beyond the wire"):
+        safety.clamp([huge] + [0] * 8)
+    assert safety.rejected_count == 1
+
+
+@pytest.mark.parametrize("dtype", [np.uint64, np.int64, np.float64])
+def test_huge_numpy_values_are_refused(dtype):
+    cmd = np.zeros(N_MOTORS, dtype=dtype)
+    cmd[MOTOR_INDEX["neck_pan"]] = np.iinfo(np.int64).max if dtype is not np.uint64 else 2**63
+    with pytest.raises(UnsafeCommandError, match="neck_pan.*beyond the wire"):
+        MotorSafety().clamp(cmd)
+
+
+@pytest.mark.parametrize("value, side", [(32767, 1), (300, 1), (-32767, -1), (-300, -1)])
+def test_the_largest_values_the_wire_takes_clamp_to_the_limit_on_their_own_side(value, side):
+    target, events = MotorSafety().clamp([value] + [0] * 8)
+    assert target[0] == (MOTOR_HI[0] if side > 0 else MOTOR_LO[0]) and events[0].requested == value
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (["5"] + [0] * 8, "got text"),
+        ([b"5"] + [0] * 8, "got bytes"),
+        ([5 + 0j] + [0] * 8, "got complex"),
+        ([True] + [0] * 8, "left_pan is True"),
+        ([0] * 8 + [np.bool_(False)], "neck_right is"),
+        (np.ones(N_MOTORS, dtype=bool), "got bool"),
+        ("555555555", "real numbers"),
+        ([0] * 4 + [None] + [0] * 4, "right_tilt is None"),
+    ],
+    ids=repr,
+)
+def test_non_numeric_values_are_refused_naming_what_is_allowed(bad, match):
+    with pytest.raises(UnsafeCommandError, match=match) as info:
+        MotorSafety().check(bad, HOME)
+    assert "real numbers (int or float" in str(info.value)
+
+
+def test_numpy_and_python_real_numbers_are_accepted():
+    for cmd in ([np.float32(3)] + [0] * 8, np.full(N_MOTORS, 3, dtype=np.int16), [3.0] + [0] * 8, [np.int8(3)] * 9):
+        assert MotorSafety().clamp(cmd)[0][0] == 3
+
+
+def test_the_device_clamps_the_wire_extremes_to_the_limit_on_their_own_side():
+    """The device side has no float path: int16 from the wire, clamped in integers."""
+    from hw_bridge import device
+    from hw_bridge import protocol as p
+
+    class Servos:
+        def drive(self, output):
+            pass
+
+        relax = step = drive
+
+        def applied(self):
+            return (0,) * N_MOTORS
+
+        def read_imu(self):
+            return None
+
+        def i2c_errors(self):
+            return 0
+
+    core = device.DeviceCore(Servos(), "t")
+    core.receive_bytes(p.encode_frame(p.SetTargets((32767,) * 4 + (-32768,) * 5), 1), 0)
+    assert core.target == list(device.HARD_HI[:4]) + list(device.HARD_LO[4:])
+
+
+def test_a_huge_command_does_not_move_the_emulated_servo():
+    """Over the pty to the virtual Teensy: the servo stays where the last good command put it."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from dijit_gym.sim import SimHead
+    from hw_bridge.cameras import NoCameras
+    from hw_bridge.emulator import VirtualTeensy
+    from hw_bridge.head import HardwareHead
+
+    sim = SimHead("nominal")
+    try:
+        with VirtualTeensy(sim) as teensy, HardwareHead(teensy.port, NoCameras(sim.image_size)) as head:
+            head.send_motor_command([20] + [0] * 8)
+            assert head.tick().motor_applied[0] == 20
+            for huge in (1e300, 2**63, "5"):
+                with pytest.raises(UnsafeCommandError):
+                    head.send_motor_command([huge] + [0] * 8)
+                for _ in range(3):
+                    assert head.tick().motor_applied[0] == 20
+            assert teensy.audit.unsafe == 0 and teensy.audit.last[0] == 20
+    finally:
+        sim.close()
