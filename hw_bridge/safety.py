@@ -1,7 +1,8 @@
 """Motor-command safety, in one place: every command to the real head passes `MotorSafety.check`.
 
 It rejects what cannot be made safe (NaN, infinities, values beyond the wire's int16, wrong
-shape or types, non-integers), clamps to the limits, caps the change per 60 Hz tick, logs every clamp and returns what will actually be sent.
+shape or types, non-integers), clamps to the limits, caps the change per 60 Hz tick, logs every
+clamp and returns what will actually be sent.
 The same limits go to the firmware (SET_LIMITS), which enforces them again on the device.
 """
 
