@@ -338,12 +338,12 @@ class VirtualTeensy:
             return
         chunk = bytes(buf[: end + 1])
         del buf[: end + 1]
-        frames = [f + b"\x00" for f in chunk.split(b"\x00")[:-1] if f]
+        frames = [b"\x00" + f + b"\x00" for f in chunk.split(b"\x00")[:-1] if f]
         self.stats.frames_rx += len(frames)
         if self.record:
             for frame in frames:
                 if frame_type(frame) == p.MsgType.SET_TARGETS:
-                    packet = p.cobs_decode(frame[:-1])
+                    packet = p.cobs_decode(frame.strip(b"\x00"))
                     if len(packet) >= p.HEADER.size:  # a damaged frame may be shorter
                         self.cmd_rx_times[packet[2] | packet[3] << 8] = now
         frames = self.faults.apply("rx", frames)

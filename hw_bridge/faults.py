@@ -39,7 +39,7 @@ class _Plan:
 def frame_type(frame: bytes) -> int | None:
     """The message type of an encoded frame, None when it cannot be read."""
     try:
-        packet = framing.cobs_decode(frame.rstrip(b"\x00"))
+        packet = framing.cobs_decode(frame.strip(b"\x00"))
     except framing.FramingError:
         return None
     return packet[1] if len(packet) > 1 else None
@@ -79,7 +79,7 @@ class FaultInjector:
         )
 
     def apply(self, direction: str, frames: list[bytes]) -> list[bytes]:
-        """The frames to deliver instead of `frames` (each ends with its delimiter)."""
+        """The frames to deliver instead of `frames` (each between its delimiters)."""
         with self._lock:
             if not self._plans[direction] and self._held[direction] is None:
                 return frames
@@ -112,7 +112,7 @@ class FaultInjector:
 
     def _mangle(self, direction: str, fault: Fault, frame: bytes) -> list[bytes]:
         rng = self._rng
-        body = bytearray(frame[:-1])
+        body = bytearray(frame.strip(b"\x00"))  # the COBS bytes between the delimiters
         if fault is Fault.DROP:
             return []
         if fault is Fault.DUPLICATE:
@@ -121,10 +121,9 @@ class FaultInjector:
             self._held[direction] = frame
             return []
         if fault is Fault.TRUNCATE:
-            return [bytes(body[: rng.randint(1, max(1, len(body) - 2))]) + b"\x00"]
-        if fault is Fault.NOISE:
-            noise = bytes(rng.randint(1, 255) for _ in range(rng.randint(3, 40)))
-            return [noise + b"\x00", frame]
+            return [b"\x00" + bytes(body[: rng.randint(1, max(1, len(body) - 2))]) + b"\x00"]
+        if fault is Fault.NOISE:  # stray bytes before the frame, not delimited
+            return [bytes(rng.randint(1, 255) for _ in range(rng.randint(3, 40))), frame]
         i = rng.randrange(len(body))  # CORRUPT: one byte changed, never to the delimiter
         body[i] ^= rng.choice([m for m in (1, 2, 4, 8, 16, 32, 64, 128) if body[i] ^ m])
-        return [bytes(body) + b"\x00"]
+        return [b"\x00" + bytes(body) + b"\x00"]

@@ -2,13 +2,15 @@
 
 COBS (consistent overhead byte stuffing) removes every zero byte from a packet, so a single
 zero can delimit frames and a receiver resynchronises at the next zero after any corruption.
+Senders put a zero before each frame as well as after it, so stray bytes on the line end at that
+zero instead of joining the frame; the splitter skips the empty frame between two zeros.
 """
 
 from __future__ import annotations
 
 from hw_bridge.errors import FramingError
 
-MAX_PACKET = 254  # header + body + CRC; COBS adds one byte and the delimiter: 256 on the wire
+MAX_PACKET = 254  # header + body + CRC; COBS adds one byte and the two delimiters: 257 on the wire
 
 
 def _crc_table() -> tuple[int, ...]:

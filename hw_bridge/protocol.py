@@ -1,11 +1,12 @@
 """The DIJIT serial protocol, host <-> Teensy, as pure functions: no I/O, no clocks.
 
-A frame on the wire is ``COBS(packet) + b"\\x00"`` where
+A frame on the wire is ``b"\\x00" + COBS(packet) + b"\\x00"`` where
 
     packet = version u8 | type u8 | seq u16 | body | crc16 u16
 
-all little-endian; the CRC is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) over everything
-before it. Each side numbers its own frames (seq, modulo 2**16). Message bodies are the
+all little-endian. The leading delimiter ends whatever stray bytes came before (line noise), so
+they spoil nothing but themselves; a receiver ignores empty frames (two zeros in a row). The CRC
+is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) over everything before it. Each side numbers its own frames (seq, modulo 2**16). Message bodies are the
 `struct` formats below; motor values are int16 servo degrees, IMU angles float32 degrees (the
 paper: "integers and floats, which represent motor and IMU values"). The firmware's C++ core
 (firmware/dijit_teensy/dijit_protocol.cpp) implements the same bytes; the shared test vectors
@@ -423,8 +424,8 @@ def encode_packet(message: Message, seq: int, version: int = PROTOCOL_VERSION) -
 
 
 def encode_frame(message: Message, seq: int, version: int = PROTOCOL_VERSION) -> bytes:
-    """The bytes to write: COBS-encoded packet and the zero delimiter."""
-    return cobs_encode(encode_packet(message, seq, version)) + b"\x00"
+    """The bytes to write: the COBS-encoded packet between two zero delimiters."""
+    return b"\x00" + cobs_encode(encode_packet(message, seq, version)) + b"\x00"
 
 
 def split_packet(packet: bytes) -> tuple[int, int, int, bytes]:
@@ -467,10 +468,8 @@ def decode_packet(packet: bytes) -> Frame:
 
 
 def decode_frame(frame: bytes) -> Frame:
-    """One frame from the wire (with or without its trailing delimiter) -> Frame."""
-    if frame.endswith(b"\x00"):
-        frame = frame[:-1]
-    return decode_packet(cobs_decode(frame))
+    """One frame from the wire (with or without its delimiters) -> Frame."""
+    return decode_packet(cobs_decode(frame.strip(b"\x00")))
 
 
 class FrameDecoder:

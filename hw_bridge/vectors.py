@@ -43,7 +43,7 @@ def msg_line(message: p.Message, seq: int) -> str:
 def reject_reason(frame: bytes) -> str:
     """Why the receive path refuses a frame: framing | short | long | crc | ok."""
     try:
-        packet = framing.cobs_decode(frame.rstrip(b"\x00"))
+        packet = framing.cobs_decode(frame.strip(b"\x00"))
     except p.ProtocolError:
         return "framing"
     if len(packet) < p.HEADER.size + p.CRC.size:
@@ -156,17 +156,20 @@ def vector_lines(seed: int = 0, n_random: int = 300) -> list[str]:
     for _ in range(n_random):
         lines.append(msg_line(random_message(rng), rng.randint(0, 65535)))
     # Frames the receiver must refuse
-    good = p.encode_frame(p.SetTargets((1,) * 9), 5)
-    bad = [good[:-6] + b"\x00", good[:3] + b"\x00", bytes([good[0] ^ 0x01]) + good[1:]]
+    def framed(cobs: bytes) -> bytes:
+        return b"\x00" + bytes(cobs) + b"\x00"
+
+    good = p.encode_frame(p.SetTargets((1,) * 9), 5)[1:-1]  # the COBS bytes between the delimiters
+    bad = [framed(good[:-5]), framed(good[:3]), framed(bytes([good[0] ^ 0x01]) + good[1:])]
     flipped = bytearray(good)
     flipped[7] ^= 0x40
-    bad.append(bytes(flipped))
-    bad.append(framing.cobs_encode(b"\x01\x02\x03") + b"\x00")  # shorter than header + CRC
-    bad.append(framing.cobs_encode(b"\x00" + bytes(range(1, 255))) + b"\x00")  # 255-byte packet
+    bad.append(framed(flipped))
+    bad.append(framed(framing.cobs_encode(b"\x01\x02\x03")))  # shorter than header + CRC
+    bad.append(framed(framing.cobs_encode(b"\x00" + bytes(range(1, 255)))))  # 255-byte packet
     for _ in range(30):
-        noisy = bytearray(p.encode_frame(random_message(rng), rng.randint(0, 65535)))
-        noisy[rng.randrange(len(noisy) - 1)] = rng.randint(1, 255)
-        bad.append(bytes(noisy))
+        noisy = bytearray(p.encode_frame(random_message(rng), rng.randint(0, 65535))[1:-1])
+        noisy[rng.randrange(len(noisy))] = rng.randint(1, 255)
+        bad.append(framed(noisy))
     for frame in bad:
         reason = reject_reason(frame)
         if reason != "ok":

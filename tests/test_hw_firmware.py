@@ -335,3 +335,16 @@ def test_cpp_device_core_survives_mutants_and_noise_exactly_like_the_python_twin
             if c.startswith("drive"):
                 values = [int(v) for v in c.split()[1:]]
                 assert all(device.HARD_LO[i] <= v <= device.HARD_HI[i] for i, v in enumerate(values)), c
+
+
+def test_cpp_device_core_takes_a_command_right_after_line_noise(harness):
+    """Stray bytes before a frame end at its leading delimiter in the firmware too (issue 9, 3)."""
+    rng = random.Random(5)
+    script = [f"rx 1000 {p.encode_frame(p.GetInfo(), 0).hex()}"]
+    for seq in range(1, 30):
+        noise = bytes(rng.randint(1, 255) for _ in range(rng.randint(1, 60)))
+        script.append(f"rx {1000 + 1000 * seq} {(noise + p.encode_frame(p.Config(100, 500, 1), seq)).hex()}")
+    py, cpp = python_transcript(script), cpp_transcript(harness, script)
+    assert py == cpp
+    acks = [p.decode_frame(bytes.fromhex(f.split()[1])).message for _, fs in cpp for f in fs]
+    assert [a.seq for a in acks if isinstance(a, p.Ack)] == list(range(1, 30))

@@ -94,6 +94,14 @@ def test_every_log_level_byte_decodes_or_is_a_protocol_error():
         assert isinstance(item, p.Frame) == (level in set(p.LogLevel)), (level, item)
 
 
+@FUZZ
+@given(st.binary(min_size=1, max_size=300).map(lambda b: b.replace(b"\x00", b"\x01")), seeds)
+def test_noise_before_a_frame_never_costs_the_frame(noise, seed):
+    message = vectors.random_message(random.Random(seed))
+    out = p.FrameDecoder().feed(noise + p.encode_frame(message, 5))
+    assert isinstance(out[-1], p.Frame) and out[-1].seq == 5, out
+
+
 # ---- codecs -------------------------------------------------------------------------------------
 @FUZZ
 @given(st.binary(max_size=600))
@@ -187,6 +195,14 @@ def assert_device_sane(core, servos, out):
 @given(st.lists(st.binary(max_size=300), max_size=6))
 def test_device_core_on_noise_answers_sanely_and_keeps_the_servos_in_limits(noise):
     assert_device_sane(*run_device(noise))
+
+
+@FUZZ
+@given(st.binary(min_size=1, max_size=300).map(lambda b: b.replace(b"\x00", b"\x01")))
+def test_device_takes_a_command_right_after_line_noise(noise):
+    core, servos, out = run_device([noise + p.encode_frame(p.Config(100, 500, 1), 7)])
+    acks = [f.message for f in map(p.decode_frame, out) if isinstance(f.message, p.Ack)]
+    assert p.Ack(7, p.MsgType.CONFIG) in acks
 
 
 @FUZZ

@@ -70,7 +70,7 @@ def every_message():
 @pytest.mark.parametrize("message", every_message(), ids=lambda m: type(m).__name__)
 def test_every_message_round_trips_through_a_frame(message):
     frame = p.encode_frame(message, 0xFFFE)
-    assert frame.endswith(b"\x00") and 0 not in frame[:-1]
+    assert frame[0] == frame[-1] == 0 and 0 not in frame[1:-1]  # a delimiter before and after
     decoded = p.decode_frame(frame)
     assert decoded.seq == 0xFFFE and decoded.message == message and decoded.version == p.PROTOCOL_VERSION
 
@@ -113,7 +113,7 @@ def test_values_outside_the_wire_format_are_refused():
 
 def test_decoder_resynchronises_after_garbage_and_counts_each_bad_frame():
     good = [p.encode_frame(p.Ack(i, 1), i) for i in range(3)]
-    stream = b"\x00\x00" + good[0] + b"\x13\x37\x42\x00" + good[1][:5] + b"\x00" + good[2]
+    stream = b"\x00\x00" + good[0] + b"\x13\x37\x42\x00" + good[1][:6] + b"\x00" + good[2]
     out = p.FrameDecoder().feed(stream)
     assert [type(x).__name__ for x in out] == ["Frame", "FramingError", "FramingError", "Frame"]
     assert [x.seq for x in out if isinstance(x, p.Frame)] == [0, 2]
@@ -130,6 +130,23 @@ def test_decoder_drops_an_overlong_frame_once_then_recovers():
     dec = p.FrameDecoder()
     out = dec.feed(b"\x01" * 1000) + dec.feed(b"\x01" * 1000 + b"\x00" + p.encode_frame(p.Heartbeat(), 4))
     assert [type(x).__name__ for x in out] == ["FramingError", "Frame"]
+
+
+@pytest.mark.parametrize("message", every_message(), ids=lambda m: type(m).__name__)
+def test_line_noise_before_a_frame_spoils_only_itself(message):
+    """Stray bytes (no delimiter) right before a frame end at its leading delimiter (issue 9, 3)."""
+    rng = random.Random(len(p.encode_frame(message, 1)))
+    noise = bytes(rng.randint(1, 255) for _ in range(rng.randint(1, 60)))
+    out = p.FrameDecoder().feed(noise + p.encode_frame(message, 1))
+    assert isinstance(out[-1], p.Frame) and out[-1].message == message
+    assert all(isinstance(x, ProtocolError) for x in out[:-1])
+
+
+def test_empty_frames_between_delimiters_are_nothing():
+    dec = p.FrameDecoder()
+    assert dec.feed(b"\x00" * 10) == []
+    out = dec.feed(b"\x00\x00" + p.encode_frame(p.Heartbeat(), 3) + b"\x00\x00" + p.encode_frame(p.Heartbeat(), 4))
+    assert [x.seq for x in out] == [3, 4]
 
 
 @pytest.mark.parametrize(

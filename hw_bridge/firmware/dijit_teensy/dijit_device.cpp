@@ -239,7 +239,7 @@ void DeviceCore::log(uint8_t level, const char* text) {
 }
 
 void DeviceCore::send(uint8_t type, const uint8_t* body, size_t n) {
-  uint8_t frame[kMaxFrame];
+  uint8_t frame[kMaxWireFrame];
   size_t len = build_frame(type, tx_seq_++, body, n, frame);
   if (len) sink_->write(frame, len);
 }

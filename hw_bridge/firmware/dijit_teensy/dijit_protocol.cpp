@@ -240,7 +240,8 @@ size_t build_frame(uint8_t type, uint16_t seq, const uint8_t* body, size_t body_
   uint16_t crc = crc16(pkt, n);
   pkt[n++] = crc & 0xFF;
   pkt[n++] = crc >> 8;
-  size_t len = cobs_encode(pkt, n, out);
+  out[0] = 0;  // a leading delimiter: stray bytes before it cannot join this frame
+  size_t len = 1 + cobs_encode(pkt, n, out + 1);
   out[len++] = 0;
   return len;
 }

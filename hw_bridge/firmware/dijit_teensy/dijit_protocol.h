@@ -1,6 +1,7 @@
 // DIJIT serial protocol, portable C++ (no Arduino headers): the twin of hw_bridge/protocol.py.
 //
-// frame on the wire = COBS(packet) + 0x00
+// frame on the wire = 0x00 + COBS(packet) + 0x00   (the leading zero ends any line noise before
+//                                                   it; empty frames between two zeros are skipped)
 // packet            = version u8 | type u8 | seq u16 | body | crc16 u16   (little-endian)
 // crc16             = CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) over version..body
 //
@@ -18,7 +19,8 @@ constexpr size_t kNumMotors = 9;
 constexpr size_t kHeaderSize = 4;
 constexpr size_t kCrcSize = 2;
 constexpr size_t kMaxPacket = 254;              // header + body + crc
-constexpr size_t kMaxFrame = kMaxPacket + 2;    // COBS overhead byte + delimiter
+constexpr size_t kMaxFrame = kMaxPacket + 2;    // COBS overhead byte + one delimiter
+constexpr size_t kMaxWireFrame = kMaxFrame + 1; // and the leading delimiter: what build_frame writes
 constexpr size_t kMaxBody = kMaxPacket - kHeaderSize - kCrcSize;
 constexpr size_t kMaxText = kMaxBody - 6;       // room for a log line or a build id
 
@@ -94,7 +96,7 @@ size_t cobs_encode(const uint8_t* in, size_t n, uint8_t* out);
 // false on a framing error; out needs n bytes.
 bool cobs_decode(const uint8_t* in, size_t n, uint8_t* out, size_t* out_n);
 
-// header + body + crc, COBS, delimiter: out needs kMaxFrame bytes; returns the frame length,
+// 0x00, COBS(header + body + crc), 0x00: out needs kMaxWireFrame bytes; returns the frame length,
 // 0 when the body is too long.
 size_t build_frame(uint8_t type, uint16_t seq, const uint8_t* body, size_t body_n, uint8_t* out,
                    uint8_t version = kProtocolVersion);

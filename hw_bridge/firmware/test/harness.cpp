@@ -171,7 +171,7 @@ int check_vectors(const char* path) {
       uint8_t type = (uint8_t)strtoul(f[0].c_str(), nullptr, 16);
       uint16_t seq = (uint16_t)strtoul(f[1].c_str(), nullptr, 10);
       std::vector<std::string> fields(f.begin() + 3, f.end());
-      uint8_t body[kMaxBody], frame[kMaxFrame], decoded[kMaxFrame];
+      uint8_t body[kMaxBody], frame[kMaxWireFrame], decoded[kMaxFrame];
       size_t len = build_frame(type, seq, body, fields_body(type, fields, body), frame);
       std::string enc = hex(frame, len);
       Packet pkt;
@@ -264,7 +264,7 @@ int run_device() {
 int run_bench(long n) {
   State s;
   memset(&s, 0, sizeof(s));
-  uint8_t body[kMaxBody], frame[kMaxFrame];
+  uint8_t body[kMaxBody], frame[kMaxWireFrame];
   size_t len = 0;
   volatile uint32_t sink = 0;
   auto t0 = std::chrono::steady_clock::now();
