@@ -6,11 +6,12 @@ A frame on the wire is ``b"\\x00" + COBS(packet) + b"\\x00"`` where
 
 all little-endian. The leading delimiter ends whatever stray bytes came before (line noise), so
 they spoil nothing but themselves; a receiver ignores empty frames (two zeros in a row). The CRC
-is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) over everything before it. Each side numbers its own frames (seq, modulo 2**16). Message bodies are the
-`struct` formats below; motor values are int16 servo degrees, IMU angles float32 degrees (the
-paper: "integers and floats, which represent motor and IMU values"). The firmware's C++ core
-(firmware/dijit_teensy/dijit_protocol.cpp) implements the same bytes; the shared test vectors
-(firmware/test/vectors.txt, made by `hw_bridge.vectors`) keep the two equal.
+is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) over everything before it. Each side numbers
+its own frames (seq, modulo 2**16). Message bodies are the `struct` formats below; motor values
+are int16 servo degrees, IMU angles float32 degrees (the paper: "integers and floats, which
+represent motor and IMU values"). The firmware's C++ core (firmware/dijit_teensy/
+dijit_protocol.cpp) implements the same bytes; the shared test vectors (firmware/test/
+vectors.txt, made by `hw_bridge.vectors`) keep the two equal.
 """
 
 from __future__ import annotations

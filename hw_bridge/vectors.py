@@ -155,6 +155,7 @@ def vector_lines(seed: int = 0, n_random: int = 300) -> list[str]:
         lines.append(msg_line(msg, seq * 4099 % 65536))
     for _ in range(n_random):
         lines.append(msg_line(random_message(rng), rng.randint(0, 65535)))
+
     # Frames the receiver must refuse
     def framed(cobs: bytes) -> bytes:
         return b"\x00" + bytes(cobs) + b"\x00"
