@@ -2,7 +2,8 @@
 
 It prints the port to give the host (`DijitEnv(backend="hardware", port=...)` in another process
 needs cameras="opencv"/"ids"; simulated cameras need the emulator in the same process) and
-serves until interrupted or `--seconds` have passed. Also runs alone:
+serves until interrupted or `--seconds` have passed. A port link left by an emulator that was
+killed (SIGKILL) is replaced; a live one is not (exit code 2). Also runs alone:
 `python -m hw_bridge.cli emulator`.
 """
 
@@ -36,6 +37,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import os
     import signal
     import time
 
@@ -46,14 +48,19 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--seconds must be positive, got {args.seconds}")
     sys.setswitchinterval(0.0005)  # this process is the device: wake its loop promptly
     signal.signal(signal.SIGTERM, _interrupt)  # terminate like Ctrl-C: remove the port on the way out
-    teensy = VirtualTeensy.for_build(
-        parse_build(args.build),
-        tuple(args.size),
-        args.seed,
-        link_dir=args.link_dir,
-        realtime=args.realtime,
-        record=args.stats_out is not None,
-    )
+    if args.link_dir is not None and not os.path.isdir(args.link_dir):
+        raise ValueError(f"--link-dir {args.link_dir} is not a folder")
+    try:
+        teensy = VirtualTeensy.for_build(
+            parse_build(args.build),
+            tuple(args.size),
+            args.seed,
+            link_dir=args.link_dir,
+            realtime=args.realtime,
+            record=args.stats_out is not None,
+        )
+    except FileExistsError as exc:  # PortInUseError: a live emulator's port, or not a link
+        raise ValueError(str(exc)) from exc
     try:
         print(teensy.port, flush=True)
         print(

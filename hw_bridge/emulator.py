@@ -6,7 +6,9 @@ slave side (the `port` a host opens, like /dev/ttyACM0) and runs the firmware's 
 IMUs are any `Head` (normally the MuJoCo `SimHead`): each tick drives its motors, advances its
 physics and reads its IMUs. `unplug()`/`replug()` emulate a USB disconnect, `stall()` a frozen
 device loop, and `faults` corrupts, drops, truncates, duplicates or reorders frames.
-`ServoAudit` checks every value that reaches the head's servos against the limits.
+`ServoAudit` checks every value that reaches the head's servos against the limits. A port link
+left behind by an emulator that was killed (its pty gone) is replaced on the next start; a live
+one, or a path that is not a link, is never replaced (PortInUseError).
 """
 
 from __future__ import annotations
@@ -31,6 +33,10 @@ from hw_bridge.faults import FaultInjector, frame_type
 
 log = logging.getLogger("hw_bridge.emulator")
 _SERVED: weakref.WeakValueDictionary[str, VirtualTeensy] = weakref.WeakValueDictionary()
+
+
+class PortInUseError(FileExistsError):
+    """The port path exists and is not a stale link: a live emulator's port, or not a link at all."""
 
 
 def served_emulator(port: str) -> VirtualTeensy | None:
@@ -181,7 +187,11 @@ class VirtualTeensy:
 
         teensy = cls(SimHead(build, image_size=image_size, seed=seed, **(sim_kwargs or {})), **kwargs)
         teensy._owns_head = True
-        teensy.start()
+        try:
+            teensy.start()
+        except BaseException:
+            teensy.stop()
+            raise
         return teensy
 
     # ---- lifecycle --------------------------------------------------------------------------
@@ -244,7 +254,27 @@ class VirtualTeensy:
         return self._master is not None
 
     # ---- pty --------------------------------------------------------------------------------
+    def _claim_port(self) -> None:
+        """Make way for the port link: remove a stale one (its pty is gone: the emulator that made
+        it was killed), refuse to replace anything else (PortInUseError)."""
+        port = self.port
+        if not os.path.lexists(port):
+            return
+        if os.path.islink(port) and not os.path.exists(port):
+            log.info("removing stale port link %s -> %s (its pty is gone)", port, os.readlink(port))
+            try:
+                os.unlink(port)
+            except FileNotFoundError:  # removed meanwhile
+                pass
+            return
+        what = f"a link to the live {os.readlink(port)}" if os.path.islink(port) else "not a link"
+        raise PortInUseError(
+            f"port {port} exists and is {what}: not replaced (another emulator serving it?); "
+            "stop that one, remove the path, or choose another link folder"
+        )
+
     def _open_pty(self) -> None:
+        self._claim_port()
         master, slave = os.openpty()
         tty.setraw(slave)  # no echo, no line discipline: bytes pass untouched
         os.set_blocking(master, False)
@@ -267,8 +297,8 @@ class VirtualTeensy:
         for fd in fds:
             if fd is not None:
                 os.close(fd)
-        if self.port and os.path.lexists(self.port):
-            os.unlink(self.port)
+        if self.pty_path and os.path.islink(self.port) and os.readlink(self.port) == self.pty_path:
+            os.unlink(self.port)  # only our own link: never another emulator's
 
     # ---- the device loop --------------------------------------------------------------------
     def _now_us(self) -> int:

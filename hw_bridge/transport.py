@@ -117,6 +117,7 @@ class SerialTransport:
         self._last_tx = 0.0
         self._down_since: float | None = None
         self._failed = False
+        self._reopen_attempts, self._reopen_error = 0, None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._decoder = p.FrameDecoder()
@@ -134,6 +135,8 @@ class SerialTransport:
                     raise LinkLostError(f"cannot open serial port {self.port}: {exc}") from exc
                 time.sleep(self.config.reconnect_interval_s)
         self._stop.clear()
+        self._failed = False
+        self._reopen_attempts, self._reopen_error = 0, None
         self._thread = threading.Thread(target=self._reader, name=f"serial-reader {self.port}", daemon=True)
         self._thread.start()
 
@@ -258,7 +261,7 @@ class SerialTransport:
         the thread ends for good (not by close()) the link is marked failed, so no caller waits
         on a link that nobody reads."""
         try:
-            while not self._stop.is_set():
+            while not self._stop.is_set() and not self._failed:
                 try:
                     self._pump()
                 except Exception as exc:  # a bug, not a fault of the peer: reconnect, as for a lost link
@@ -267,7 +270,7 @@ class SerialTransport:
                     self._lost(exc)
                     self._stop.wait(self.config.reconnect_interval_s)
         finally:
-            if not self._stop.is_set():
+            if not self._stop.is_set() and not self._failed:
                 log.error("serial reader %s ended: the link is marked failed", self.port)
                 with self._state_lock:
                     self._close_port()
@@ -309,19 +312,29 @@ class SerialTransport:
             self.stats.disconnects += 1
 
     def _try_reopen(self) -> None:
+        """One attempt to reopen the port; past reconnect_timeout_s the link fails for good, said
+        once (with how often it was tried), and the reader ends."""
         down = self._down_since
         if down is not None and time.monotonic() - down > self.config.reconnect_timeout_s:
             with self._state_lock:
                 self._failed = True
                 self._link_up.notify_all()
-            log.error("serial link %s did not come back in %.1f s", self.port, self.config.reconnect_timeout_s)
-            self._stop.wait(self.config.reconnect_interval_s)
+            log.error(
+                "serial link %s did not come back in %.1f s (%d attempts to reopen it, last: %s); giving up",
+                self.port,
+                self.config.reconnect_timeout_s,
+                self._reopen_attempts,
+                self._reopen_error,
+            )
             return
+        self._reopen_attempts += 1
         try:
             self._open_port()
-        except OSError:
+        except OSError as exc:
+            self._reopen_error = exc
             self._stop.wait(self.config.reconnect_interval_s)
             return
+        self._reopen_attempts, self._reopen_error = 0, None
         self.stats.reconnects += 1
         log.info("serial link %s reopened", self.port)
 

@@ -37,3 +37,36 @@ def test_the_head_recovers_quickly(campaign):
     for name, seconds in recover.items():
         # link faults: the next good frame (2-4 ticks); a stall: from its end; unplug: from the replug
         assert seconds < 0.5, (name, seconds)
+
+
+# ---- the port link of the virtual Teensy --------------------------------------------------------
+@pytest.fixture(scope="module")
+def sim():
+    head = SimHead("nominal")
+    yield head
+    head.close()
+
+
+def test_a_stale_port_link_is_replaced(sim, tmp_path):
+    from hw_bridge.emulator import VirtualTeensy
+
+    (tmp_path / "ttyDIJIT0").symlink_to("/dev/pts/999999")  # a pty that is gone
+    with VirtualTeensy(sim, link_dir=str(tmp_path)) as teensy:
+        assert os.path.realpath(teensy.port) == teensy.pty_path and os.path.exists(teensy.port)
+
+
+def test_a_live_port_or_a_file_is_never_replaced(sim, tmp_path):
+    from hw_bridge.emulator import PortInUseError, VirtualTeensy
+
+    with VirtualTeensy(sim, link_dir=str(tmp_path)) as live:
+        second = VirtualTeensy(sim, link_dir=str(tmp_path))
+        with pytest.raises(PortInUseError, match="link to the live"):
+            second.start()
+        second.stop()  # cleaning up after the refusal leaves the live link alone
+        assert os.path.realpath(live.port) == live.pty_path  # still the first one's
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "ttyDIJIT0").write_text("keep me")
+    with pytest.raises(PortInUseError, match="not a link"):
+        VirtualTeensy(sim, link_dir=str(other)).start()
+    assert (other / "ttyDIJIT0").read_text() == "keep me"

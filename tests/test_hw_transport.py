@@ -291,3 +291,20 @@ def test_the_head_rides_out_a_reader_failure_over_the_virtual_teensy(emulated):
         head.send_motor_command([-k, 0, 0, -k, 0, 0, 0, 0, 0])
         assert head.tick().motor_applied[0] == -k
     assert head.transport.stats.reader_errors == errors + 1 and teensy.audit.unsafe == 0
+
+
+def test_a_link_that_stays_away_is_reported_once_and_the_reader_ends(far, caplog):
+    t = SerialTransport(far.link, TransportConfig(heartbeat_s=0, reconnect_timeout_s=0.3, reconnect_interval_s=0.02))
+    t.open()
+    try:
+        with caplog.at_level(logging.INFO, logger="hw_bridge.transport"):
+            far.unplug()
+            assert wait_for(lambda: t.failed, timeout=2.0)
+            time.sleep(0.5)  # the old reader logged again every reconnect interval from here on
+        t._thread.join(1.0)
+        assert not t._thread.is_alive()
+    finally:
+        t.close()
+    gave_up = [r for r in caplog.records if "did not come back" in r.getMessage()]
+    assert len(gave_up) == 1 and "attempts to reopen it" in gave_up[0].getMessage()
+    assert gave_up[0].levelno == logging.ERROR
