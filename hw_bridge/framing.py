@@ -8,30 +8,17 @@ zero instead of joining the frame; the splitter skips the empty frame between tw
 
 from __future__ import annotations
 
+import binascii
+
 from hw_bridge.errors import FramingError
 
 MAX_PACKET = 254  # header + body + CRC; COBS adds one byte and the two delimiters: 257 on the wire
 
 
-def _crc_table() -> tuple[int, ...]:
-    table = []
-    for byte in range(256):
-        crc = byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
-        table.append(crc & 0xFFFF)
-    return tuple(table)
-
-
-_CRC_TABLE = _crc_table()
-
-
 def crc16(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE: crc16(b"123456789") == 0x29B1."""
-    table = _CRC_TABLE
-    for byte in data:
-        crc = ((crc << 8) & 0xFFFF) ^ table[(crc >> 8) ^ byte]
-    return crc
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor):
+    crc16(b"123456789") == 0x29B1. The standard library's CRC-CCITT, in C."""
+    return binascii.crc_hqx(data, crc)
 
 
 def cobs_encode(data: bytes) -> bytes:

@@ -14,6 +14,26 @@ def test_crc16_ccitt_false_check_value():
     assert framing.crc16(b"") == 0xFFFF
 
 
+def bitwise_crc16_ccitt_false(data: bytes, crc: int = 0xFFFF) -> int:
+    """The reference: poly 0x1021 shifted in bit by bit, MSB first (Williams' catalogue)."""
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def test_crc16_equals_the_bitwise_reference_on_many_inputs():
+    rng = random.Random(11)
+    cases = [b"", b"\x00", b"\xff" * 300, bytes(range(256))]
+    cases += [rng.randbytes(rng.randint(0, 300)) for _ in range(3000)]
+    for data in cases:
+        assert framing.crc16(data) == bitwise_crc16_ccitt_false(data), data.hex()
+    for data in cases[:200]:  # a running CRC, resumed from a partial one
+        cut = len(data) // 2
+        assert framing.crc16(data[cut:], framing.crc16(data[:cut])) == bitwise_crc16_ccitt_false(data)
+
+
 @pytest.mark.parametrize(
     "data, encoded",
     [  # the examples of Cheshire & Baker's paper / the usual COBS table
