@@ -23,7 +23,6 @@ TICK_PERIOD_US = 16667  # 60 Hz (paper, "ROS Interface")
 # Limits compiled into the firmware: SET_LIMITS may narrow them, never widen them.
 HARD_LO = tuple(int(v) for v in MOTOR_LO)
 HARD_HI = tuple(int(v) for v in MOTOR_HI)
-DEFAULT_MAX_STEP = default_max_step()  # until the host sends SET_LIMITS
 HOST_TYPES = frozenset(range(p.MsgType.SET_TARGETS, p.MsgType.GET_INFO + 1))
 MIN_HOLD_MS = 20
 MAX_DIVIDER = 60
@@ -66,7 +65,7 @@ class DeviceCore:
         self.backend = backend
         self.build_id = build_id
         self.lo, self.hi = list(HARD_LO), list(HARD_HI)
-        self.max_step = list(DEFAULT_MAX_STEP)
+        self.max_step = list(default_max_step())  # until the host sends SET_LIMITS
         self.target = [int(v) for v in MOTOR_HOME]
         self.output = list(self.target)
         self.hold_ms, self.relax_ms, self.divider = 250, 2000, 1

@@ -9,6 +9,7 @@ The same limits go to the firmware (SET_LIMITS), which enforces them again on th
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 import numbers
@@ -20,19 +21,20 @@ from hw_bridge.errors import UnsafeCommandError
 
 log = logging.getLogger("hw_bridge.safety")
 
-# Servo no-load speeds at 4.8 V (datasheets, as in dijit_gym/sim/servo.py): MG90S 0.10 s/60 deg,
-# HS-422 0.21 s/60 deg, 20 kg class 0.16 s/60 deg.
-SERVO_SPEED_DPS = {"MG90S": 600.0, "HS-422": 60 / 0.21, "20kg": 60 / 0.16}
 WIRE_MAX = 32767  # SET_TARGETS carries int16 servo degrees
 # The command may lead the servo by at most this many ticks of its fastest travel: faster than the
 # servo can follow (so a saccade is not slowed), but never a jump across the whole range.
 STEP_LEAD_TICKS = 3
 
 
+@functools.cache
 def default_max_step() -> tuple[int, ...]:
-    """Per-tick change cap per motor: STEP_LEAD_TICKS ticks of the servo's no-load travel
-    (MG90S: 30 deg, HS-422: 15 deg, 20 kg: 19 deg)."""
-    return tuple(math.ceil(STEP_LEAD_TICKS * SERVO_SPEED_DPS[m.servo] / TICK_HZ) for m in MOTORS)
+    """Per-tick change cap per motor: STEP_LEAD_TICKS ticks of the servo's no-load travel, from
+    the simulator's servo table (MG90S: 30 deg, HS-422: 15 deg, 20 kg: 19 deg). Imported here,
+    not at module level, so `import hw_bridge` does not load the MuJoCo twin."""
+    from dijit_gym.sim.servo import SERVOS
+
+    return tuple(math.ceil(STEP_LEAD_TICKS * SERVOS[m.servo].no_load_speed_dps / TICK_HZ) for m in MOTORS)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,6 +10,7 @@ import pytest
 
 from hw_bridge import device, framing, vectors
 from hw_bridge import protocol as p
+from hw_bridge.safety import default_max_step
 
 FIRMWARE = Path(vectors.__file__).parent / "firmware"
 SKETCH = FIRMWARE / "dijit_teensy"
@@ -99,7 +100,7 @@ def test_firmware_tables_match_the_motor_model():
         return tuple(int(x) for x in body.replace("\n", " ").split(","))
 
     assert table("kHardLo") == device.HARD_LO and table("kHardHi") == device.HARD_HI
-    assert table("kDefaultMaxStep") == device.DEFAULT_MAX_STEP
+    assert table("kDefaultMaxStep") == default_max_step()
 
 
 # ---- the device logic: one script through both cores ----------------------------------------

@@ -24,6 +24,18 @@ def test_default_step_cap_is_three_ticks_of_servo_speed():
     assert caps == {"left_pan": 30, "neck_pan": 19, "neck_left": 15}  # MG90S 600, 20 kg 375, HS-422 286 deg/s
 
 
+def test_the_step_cap_comes_from_the_simulators_servo_table():
+    """One servo table: a speed changed in dijit_gym/sim/servo.py changes the hardware's cap."""
+    from dijit_gym.head import MOTORS, TICK_HZ
+    from dijit_gym.sim.servo import SERVOS
+
+    expected = tuple(math.ceil(3 * SERVOS[m.servo].no_load_speed_dps / TICK_HZ) for m in MOTORS)
+    assert default_max_step() == expected
+    import hw_bridge.safety
+
+    assert not hasattr(hw_bridge.safety, "SERVO_SPEED_DPS")  # no copied list of speeds
+
+
 def test_values_inside_limits_and_cap_pass_unchanged():
     safety = MotorSafety()
     cmd = np.array([10, -5, 2, 10, -5, 2, 15, -10, 10])

@@ -8,6 +8,8 @@ line). What MuJoCo cannot express is modelled here and in `tick_loop` (once per 
 - deadband: the servo stops driving as soon as its error is inside half the deadband, so it comes
   to rest short of the target on the side it came from, and ignores changes smaller than that;
 - repeatability: the potentiometer reads the shaft with an error drawn for each new pulse.
+`SERVOS` is the project's one servo table: the hardware bridge derives its per-tick step cap
+from these no-load speeds too.
 """
 
 from __future__ import annotations
