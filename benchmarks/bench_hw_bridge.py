@@ -15,7 +15,9 @@
   --realtime`), closest to the real device, which is apart from the host and has its own clock.
   On a loaded machine the normal-priority loop's p99 is the OS scheduler's, not the code's;
   the bare pty echo, measured in the same run, shows that floor;
-- --faults adds the fault campaign's figures (hw_bridge/fault_campaign.py).
+- --faults adds the fault campaign's figures (hw_bridge/fault_campaign.py) and checks each
+  scenario's recovery time against RECOVER_TARGET_S (0.5 s);
+- line noise between frames has its own script: benchmarks/bench_line_noise.py.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ from hw_bridge.cameras import NoCameras  # noqa: E402
 from hw_bridge.head import HardwareHead  # noqa: E402
 
 PERIOD_MS = 1e3 / TICK_HZ
+RECOVER_TARGET_S = 0.5  # every fault scenario: a state reflecting the latest command again within this
 
 
 def stats_ms(values_ms) -> dict:
@@ -262,7 +265,14 @@ def main(argv=None) -> dict:
         from dijit_gym.sim import SimHead
         from hw_bridge.fault_campaign import run_fault_campaign
 
-        result["fault_campaign"] = run_fault_campaign(lambda: SimHead(1), count=10)
+        campaign = run_fault_campaign(lambda: SimHead(1), count=10)
+        # link faults: the next good frame (2-4 ticks); a stall: from its end; unplug: from the replug
+        campaign["recover_target_s"] = RECOVER_TARGET_S
+        campaign["scenarios_slower_than_target"] = [
+            s["name"] for s in campaign["scenarios"] if s["recover_s"] >= RECOVER_TARGET_S
+        ]
+        campaign["recovery_meets_target"] = not campaign["scenarios_slower_than_target"]
+        result["fault_campaign"] = campaign
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:

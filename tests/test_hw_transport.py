@@ -249,10 +249,10 @@ def test_a_reader_thread_that_dies_marks_the_link_failed(far, transport):
     transport._thread.join(1.0)
     assert not transport._thread.is_alive()
     assert transport.failed and not transport.connected
-    t0 = time.monotonic()
-    with pytest.raises(LinkLostError):  # at once: no caller waits on a link nobody reads
+    sent = transport.stats.frames_tx
+    with pytest.raises(LinkLostError):  # before sending: no caller waits on a link nobody reads
         transport.request(p.Enable(), timeout_s=0.05)
-    assert time.monotonic() - t0 < 0.5
+    assert transport.stats.frames_tx == sent
 
 
 @pytest.fixture(scope="module")
