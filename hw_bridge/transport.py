@@ -1,11 +1,14 @@
 """Serial transport to the Teensy: pyserial, a reader thread, heartbeats, reconnection.
 
-The reader thread decodes frames, checks the device's sequence numbers (gaps, duplicates,
+The reader thread decodes frames (a frame that breaks the protocol in any way is counted and
+dropped, never raised), checks the device's sequence numbers (gaps, duplicates,
 out-of-order frames are counted; the last two are dropped), matches ACK/NACK/INFO to pending
 requests, forwards LOG lines to the `hw_bridge.device` logger and hands everything else to
 `on_frame`. It also sends a HEARTBEAT when the host has sent nothing for `heartbeat_s`, so the
 device's watchdog only fires when the host process or the link is gone. When the port fails it
-reopens it until `reconnect_timeout_s` has passed. All timeouts use time.monotonic().
+reopens it until `reconnect_timeout_s` has passed; an unexpected error in the reader is handled
+the same way (link down, reopened), and a reader that ends for good marks the link failed. All
+timeouts use time.monotonic().
 """
 
 from __future__ import annotations
@@ -66,6 +69,8 @@ class LinkStats:
     disconnects: int = 0
     reconnects: int = 0
     dropped_tx: int = 0  # frames not written because the link was down
+    handler_errors: int = 0  # on_frame raised (logged; the frame is lost to the handler only)
+    reader_errors: int = 0  # the reader itself failed and the link was reopened
 
     @property
     def rx_faults(self) -> int:
@@ -112,6 +117,7 @@ class SerialTransport:
         self._last_tx = 0.0
         self._down_since: float | None = None
         self._failed = False
+        self._reopen_attempts, self._reopen_error = 0, None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._decoder = p.FrameDecoder()
@@ -129,6 +135,8 @@ class SerialTransport:
                     raise LinkLostError(f"cannot open serial port {self.port}: {exc}") from exc
                 time.sleep(self.config.reconnect_interval_s)
         self._stop.clear()
+        self._failed = False
+        self._reopen_attempts, self._reopen_error = 0, None
         self._thread = threading.Thread(target=self._reader, name=f"serial-reader {self.port}", daemon=True)
         self._thread.start()
 
@@ -248,24 +256,48 @@ class SerialTransport:
 
     # ---- receiving --------------------------------------------------------------------------
     def _reader(self) -> None:
+        """The reader thread. Nothing a peer sends ends it: bad frames are counted, a handler's
+        error is logged and counted. Any other error marks the link down and reopens it; and if
+        the thread ends for good (not by close()) the link is marked failed, so no caller waits
+        on a link that nobody reads."""
+        try:
+            while not self._stop.is_set() and not self._failed:
+                try:
+                    self._pump()
+                except Exception as exc:  # a bug, not a fault of the peer: reconnect, as for a lost link
+                    self.stats.reader_errors += 1
+                    log.error("serial reader %s failed (%r): reopening the link", self.port, exc, exc_info=True)
+                    self._lost(exc)
+                    self._stop.wait(self.config.reconnect_interval_s)
+        finally:
+            if not self._stop.is_set() and not self._failed:
+                log.error("serial reader %s ended: the link is marked failed", self.port)
+                with self._state_lock:
+                    self._close_port()
+                    self._failed = True
+                    self._link_up.notify_all()
+                for slot in list(self._pending.values()):
+                    slot.event.set()
+
+    def _pump(self) -> None:
+        """One pass of the reader: reopen or read, decode, dispatch, heartbeat."""
         import serial
 
-        while not self._stop.is_set():
-            ser = self._serial
-            if ser is None:
-                self._try_reopen()
-                continue
-            try:
-                data = ser.read(max(1, ser.in_waiting))
-            except (serial.SerialException, OSError, TypeError) as exc:
-                self._lost(exc)
-                continue
-            if data:
-                now = time.perf_counter()
-                self.stats.bytes_rx += len(data)
-                for item in self._decoder.feed(data):
-                    self._dispatch(item, now)
-            self._maybe_heartbeat()
+        ser = self._serial
+        if ser is None:
+            self._try_reopen()
+            return
+        try:
+            data = ser.read(max(1, ser.in_waiting))
+        except (serial.SerialException, OSError, TypeError) as exc:
+            self._lost(exc)
+            return
+        if data:
+            now = time.perf_counter()
+            self.stats.bytes_rx += len(data)
+            for item in self._decoder.feed(data):
+                self._dispatch(item, now)
+        self._maybe_heartbeat()
 
     def _maybe_heartbeat(self) -> None:
         hb = self.config.heartbeat_s
@@ -280,19 +312,29 @@ class SerialTransport:
             self.stats.disconnects += 1
 
     def _try_reopen(self) -> None:
+        """One attempt to reopen the port; past reconnect_timeout_s the link fails for good, said
+        once (with how often it was tried), and the reader ends."""
         down = self._down_since
         if down is not None and time.monotonic() - down > self.config.reconnect_timeout_s:
             with self._state_lock:
                 self._failed = True
                 self._link_up.notify_all()
-            log.error("serial link %s did not come back in %.1f s", self.port, self.config.reconnect_timeout_s)
-            self._stop.wait(self.config.reconnect_interval_s)
+            log.error(
+                "serial link %s did not come back in %.1f s (%d attempts to reopen it, last: %s); giving up",
+                self.port,
+                self.config.reconnect_timeout_s,
+                self._reopen_attempts,
+                self._reopen_error,
+            )
             return
+        self._reopen_attempts += 1
         try:
             self._open_port()
-        except OSError:
+        except OSError as exc:
+            self._reopen_error = exc
             self._stop.wait(self.config.reconnect_interval_s)
             return
+        self._reopen_attempts, self._reopen_error = 0, None
         self.stats.reconnects += 1
         log.info("serial link %s reopened", self.port)
 
@@ -319,7 +361,11 @@ class SerialTransport:
             self.device_log.append(msg)
             device_log.log(_LOG_LEVELS[msg.level], "%s: %s", self.port, msg.message)
         if self.on_frame is not None:
-            self.on_frame(item, t_rx)
+            try:
+                self.on_frame(item, t_rx)
+            except Exception as exc:  # the handler's bug must not end the reader
+                self.stats.handler_errors += 1
+                log.error("frame handler failed on %s: %r", type(msg).__name__, exc, exc_info=True)
 
     def _resolve(self, key, frame: p.Frame) -> None:
         slot = self._pending.get(key)

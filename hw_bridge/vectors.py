@@ -43,7 +43,7 @@ def msg_line(message: p.Message, seq: int) -> str:
 def reject_reason(frame: bytes) -> str:
     """Why the receive path refuses a frame: framing | short | long | crc | ok."""
     try:
-        packet = framing.cobs_decode(frame.rstrip(b"\x00"))
+        packet = framing.cobs_decode(frame.strip(b"\x00"))
     except p.ProtocolError:
         return "framing"
     if len(packet) < p.HEADER.size + p.CRC.size:
@@ -77,6 +77,37 @@ def random_message(rng: random.Random) -> p.Message:
         lambda: p.Info(u8(), u8(), u8(), u8(), u16(), text()),
     )
     return rng.choice(makers)()
+
+
+def reframe(packet: bytes) -> bytes:
+    """A packet (CRC included, maybe wrong) with its CRC recomputed, COBS-encoded and delimited:
+    whatever the packet says, it passes the framing and CRC checks."""
+    inner = packet[: -p.CRC.size] if len(packet) >= p.CRC.size else packet
+    return b"\x00" + framing.cobs_encode(inner + p.CRC.pack(framing.crc16(inner))) + b"\x00"
+
+
+def valid_crc_mutant(message: p.Message, seq: int, rng: random.Random) -> bytes:
+    """A real frame of `message` with its inner bytes mutated (flips, replacements, insertions,
+    deletions, truncation), then re-checksummed and re-framed, so the mutant reaches the decoders."""
+    packet = bytearray(p.encode_packet(message, seq)[: -p.CRC.size])
+    for _ in range(rng.randint(1, 4)):
+        op = rng.choice(("flip", "set", "insert", "delete", "truncate", "type", "level"))
+        i = rng.randrange(len(packet) + 1)
+        if op == "flip" and i < len(packet):
+            packet[i] ^= 1 << rng.randrange(8)
+        elif op == "set" and i < len(packet):
+            packet[i] = rng.choice((0x00, 0xFF, 0x7F, 0x80, rng.randrange(256)))
+        elif op == "insert":
+            packet[i:i] = bytes(rng.randrange(256) for _ in range(rng.randint(1, 8)))
+        elif op == "delete" and i < len(packet):
+            del packet[i : i + rng.randint(1, 4)]
+        elif op == "truncate":
+            del packet[i:]
+        elif op == "type" and len(packet) > 1:
+            packet[1] = rng.choice(list(p.MsgType) + [0x00, 0x09, 0x80, 0x87, 0xFF])
+        elif op == "level" and len(packet) > p.HEADER.size:  # the first body byte: LOG's level
+            packet[p.HEADER.size] = rng.randrange(256)
+    return reframe(bytes(packet) + b"\x00\x00")
 
 
 def vector_lines(seed: int = 0, n_random: int = 300) -> list[str]:
@@ -124,18 +155,22 @@ def vector_lines(seed: int = 0, n_random: int = 300) -> list[str]:
         lines.append(msg_line(msg, seq * 4099 % 65536))
     for _ in range(n_random):
         lines.append(msg_line(random_message(rng), rng.randint(0, 65535)))
+
     # Frames the receiver must refuse
-    good = p.encode_frame(p.SetTargets((1,) * 9), 5)
-    bad = [good[:-6] + b"\x00", good[:3] + b"\x00", bytes([good[0] ^ 0x01]) + good[1:]]
+    def framed(cobs: bytes) -> bytes:
+        return b"\x00" + bytes(cobs) + b"\x00"
+
+    good = p.encode_frame(p.SetTargets((1,) * 9), 5)[1:-1]  # the COBS bytes between the delimiters
+    bad = [framed(good[:-5]), framed(good[:3]), framed(bytes([good[0] ^ 0x01]) + good[1:])]
     flipped = bytearray(good)
     flipped[7] ^= 0x40
-    bad.append(bytes(flipped))
-    bad.append(framing.cobs_encode(b"\x01\x02\x03") + b"\x00")  # shorter than header + CRC
-    bad.append(framing.cobs_encode(b"\x00" + bytes(range(1, 255))) + b"\x00")  # 255-byte packet
+    bad.append(framed(flipped))
+    bad.append(framed(framing.cobs_encode(b"\x01\x02\x03")))  # shorter than header + CRC
+    bad.append(framed(framing.cobs_encode(b"\x00" + bytes(range(1, 255)))))  # 255-byte packet
     for _ in range(30):
-        noisy = bytearray(p.encode_frame(random_message(rng), rng.randint(0, 65535)))
-        noisy[rng.randrange(len(noisy) - 1)] = rng.randint(1, 255)
-        bad.append(bytes(noisy))
+        noisy = bytearray(p.encode_frame(random_message(rng), rng.randint(0, 65535))[1:-1])
+        noisy[rng.randrange(len(noisy))] = rng.randint(1, 255)
+        bad.append(framed(noisy))
     for frame in bad:
         reason = reject_reason(frame)
         if reason != "ok":
