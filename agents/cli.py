@@ -1,6 +1,7 @@
 """`dijit train`: train a PPO fixation agent (features or pixels) and, optionally, score it.
 
-Registered in `dijit_gym.cli.COMMAND_MODULES`.
+Listed in `dijit_gym.cli.COMMAND_MODULES`. Trains in the simulator only (hardware backends are
+refused by `AgentConfig`); the torch device and the run folder are checked before anything is made.
 """
 
 from __future__ import annotations
@@ -67,6 +68,11 @@ def register(subparsers) -> None:
     )
     p.add_argument("--out", default=None, metavar="DIR", help="run folder (default runs/AGENT_BUILDS)")
     p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an earlier run in --out (it stays intact until the new run is complete)",
+    )
+    p.add_argument(
         "--compare-builds",
         type=_build,
         nargs="*",
@@ -110,16 +116,27 @@ def config_from_args(args):
 
 def run(args) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from agents.train import train
+    from agents.train import check_run_folder, check_torch_device, train
+    from dijit_gym.atomic import staging_folder
 
     config = config_from_args(args)
     label = "single" if len(config.build_seeds) == 1 else "distribution"
     out = args.out or os.path.join("runs", f"{config.agent}_{label}")
+    check_torch_device(config.device)
+    check_run_folder(out, args.overwrite)
+    partial = staging_folder(out)
     print(
         f"training a {config.agent} agent for {config.total_timesteps} steps on builds "
-        f"{list(config.build_seeds)} into {out} (tensorboard --logdir {out}/tb)"
+        f"{list(config.build_seeds)} into {partial}, renamed to {out} when done "
+        f"(tensorboard --logdir {partial}/tb)"
     )
-    summary = train(config, out, progress_bar=not args.no_progress, tensorboard=not args.no_tensorboard)
+    summary = train(
+        config,
+        out,
+        overwrite=args.overwrite,
+        progress_bar=not args.no_progress,
+        tensorboard=not args.no_tensorboard,
+    )
     print(json.dumps({k: v for k, v in summary.items() if k != "builds"}, indent=2))
     if args.compare_builds:
         from agents.compare import compare, markdown
@@ -130,17 +147,13 @@ def run(args) -> int:
 
 
 def main(argv=None) -> int:
-    """`python -m agents.cli train ...`: the same command before `dijit` registers it."""
-    import sys
+    """`python -m agents.cli train ...`: the same command without the `dijit` entry point."""
+    from dijit_gym.cli import run_command
 
     parser = argparse.ArgumentParser(prog="python -m agents.cli")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"train: error: {exc}", file=sys.stderr)
-        return 2
+    return run_command("train", args)
 
 
 if __name__ == "__main__":

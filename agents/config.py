@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import types
+import typing
 from pathlib import Path
 
 from agents.io import atomic_write_text
@@ -56,6 +58,7 @@ class PPOParams:
     cnn_features_dim: int = 128
 
     def __post_init__(self):
+        check_field_types(self)
         self.net_arch_pi, self.net_arch_vf = tuple(self.net_arch_pi), tuple(self.net_arch_vf)
         self.cnn_channels = tuple(self.cnn_channels)
         _check_choice("lr_schedule", self.lr_schedule, LR_SCHEDULES)
@@ -108,10 +111,11 @@ class AgentConfig:
     device: str = "auto"  # "cpu" for the features agent (an MLP is faster there), "auto" for pixels
 
     def __post_init__(self):
-        _check_choice("agent", self.agent, AGENT_KINDS)
-        _check_choice("vec_env", self.vec_env, VEC_ENVS)
         if isinstance(self.ppo, dict):
             self.ppo = PPOParams(**self.ppo)
+        check_field_types(self)
+        _check_choice("agent", self.agent, AGENT_KINDS)
+        _check_choice("vec_env", self.vec_env, VEC_ENVS)
         self.build_seeds = tuple(self.build_seeds)
         self.image_size = tuple(int(x) for x in self.image_size)
         self.eval_trials = tuple(int(x) for x in self.eval_trials)
@@ -172,16 +176,22 @@ def save_config(config: AgentConfig, path: str | os.PathLike, summary: dict | No
 
 
 def read_config_file(path: str | os.PathLike) -> tuple[AgentConfig, dict]:
-    """(config, summary) from a config.json; ValueError naming the file when it is not one."""
+    """(config, summary) from a config.json; ValueError naming the file (and the field) when it is
+    not one: unreadable, not UTF-8 JSON, another format, or a field of the wrong type."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path} is not JSON ({exc}); expected a {FORMAT} config") from None
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise ValueError(f"{path} cannot be read ({exc.strerror or exc}); expected a {FORMAT} config") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path} is not UTF-8 JSON ({exc}); expected a {FORMAT} config") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path} is not a {FORMAT} config")
+    summary = data.get("summary")
+    if summary is not None and not isinstance(summary, dict):
+        raise ValueError(f"{path}: summary must be an object, got {summary!r}")
     try:
-        return AgentConfig.from_dict(data), dict(data.get("summary") or {})
+        return AgentConfig.from_dict(data), dict(summary or {})
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None
 
@@ -189,3 +199,46 @@ def read_config_file(path: str | os.PathLike) -> tuple[AgentConfig, dict]:
 def _check_choice(name: str, value, allowed: tuple) -> None:
     if value not in allowed:
         raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+
+
+def _type_ok(value, hint) -> bool:
+    """Whether a field value (as config.json or Python gives it) fits its annotation."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is typing.Any:
+        return True
+    if origin in (typing.Union, types.UnionType):
+        return any(_type_ok(value, a) for a in args)
+    if hint is type(None):
+        return value is None
+    if hint is bool:
+        return isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if hint is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if hint is str:
+        return isinstance(value, str)
+    if origin is tuple or hint is tuple:
+        if not isinstance(value, (tuple, list)):
+            return False
+        if not args:
+            return True
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_type_ok(v, args[0]) for v in value)
+        return len(value) == len(args) and all(_type_ok(v, a) for v, a in zip(value, args, strict=True))
+    if origin is dict or hint is dict:
+        return isinstance(value, dict) and all(isinstance(k, str) for k in value)
+    if isinstance(hint, type):
+        return isinstance(value, hint)
+    return True
+
+
+def check_field_types(obj) -> None:
+    """TypeError naming the first field whose value does not fit its annotation."""
+    hints = typing.get_type_hints(type(obj))
+    for field in dataclasses.fields(obj):
+        value = getattr(obj, field.name)
+        if not _type_ok(value, hints[field.name]):
+            hint = hints[field.name]
+            expected = str(hint) if typing.get_args(hint) else getattr(hint, "__name__", str(hint))
+            raise TypeError(f"field {field.name!r} must be {expected}, got {value!r}")

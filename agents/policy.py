@@ -1,7 +1,8 @@
 """A trained agent as a `predict()` policy on a plain `Dijit/Fixation-v0` env's observations.
 
 `load_policy(path, env)` reads the run folder (`model.zip`, `vecnormalize.pkl`, `config.json`),
-checks that the agent fits `env` (observation mode, action space and scale, image size) and
+refuses a run whose config.json does not say status "done", checks that the agent fits `env`
+(observation mode, action space and scale, image size) and
 returns a `TrainedAgentPolicy` that applies the saved observation scaling and statistics before
 SB3's own `predict`. Errors name what was expected.
 
@@ -87,6 +88,12 @@ def load_policy(path: str | os.PathLike, env=None, *, device: str = "cpu") -> Tr
         config, summary = read_config_file(files["config"])
     except ValueError as exc:
         raise AgentFileError(str(exc)) from None
+    status = summary.get("status")
+    if status != "done":
+        raise AgentFileError(
+            f"{files['config']} says the run's status is {status!r}, not 'done': its training did not finish, "
+            "so its model.zip is not that run's agent; train it again (`dijit train --overwrite`)"
+        )
     if env is not None:
         check_env_matches(config, env)
     normalizer = None

@@ -11,6 +11,13 @@ A run folder holds what a user keeps and what they look at:
 | `checkpoints/` | CheckpointCallback's models and VecNormalize statistics |
 | `tb/` | TensorBoard logs |
 | `monitor/` | Monitor's per-env episode CSVs |
+
+A run folder is written whole: training fills the sibling `DIR.partial` (TensorBoard logs and
+checkpoints appear there while it runs), which is renamed to `DIR` only once the agent is saved
+with status "done". An interrupted run leaves `DIR` as it was and keeps `DIR.partial` for
+inspection (its status stays "training"; `load_policy` refuses it). Training into a folder that
+holds an earlier run needs `overwrite=True` (`dijit train --overwrite`); the old run stays intact
+until the new one is complete.
 """
 
 from __future__ import annotations
@@ -23,8 +30,9 @@ import pickle
 import time
 from pathlib import Path
 
-from agents.config import AgentConfig, PPOParams, save_config
+from agents.config import FORMAT, AgentConfig, PPOParams, save_config
 from agents.io import atomic_write_bytes, atomic_write_text
+from dijit_gym.atomic import OutputPathError, check_output_dir, folder_written_whole
 
 MODEL_NAME, VECNORM_NAME, CONFIG_NAME, CURVE_NAME = (
     "model.zip",
@@ -103,23 +111,65 @@ def _every(freq_timesteps: int, n_envs: int) -> int:
     return max(1, freq_timesteps // n_envs) if freq_timesteps > 0 else 0
 
 
+def check_torch_device(device: str) -> None:
+    """ValueError unless torch understands `device` ("auto", "cpu", "cuda", "cuda:0", ...)."""
+    if device == "auto":
+        return
+    import torch
+
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise ValueError(f"device {device!r} is not a torch device: use auto, cpu, cuda or cuda:N ({exc})") from None
+    if parsed.type == "cuda" and parsed.index is not None and torch.cuda.is_available():
+        if parsed.index >= torch.cuda.device_count():
+            raise ValueError(f"device {device!r}: this machine has {torch.cuda.device_count()} CUDA device(s)")
+
+
+def is_run_folder(path: Path) -> bool:
+    """A folder that holds a `dijit train` run (its config.json names the agent format)."""
+    try:
+        return json.loads((Path(path) / CONFIG_NAME).read_text(encoding="utf-8")).get("format") == FORMAT
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def check_run_folder(out_dir, overwrite: bool = False) -> Path:
+    """OutputPathError unless a run can be written to `out_dir`: a new or empty folder, or an
+    earlier run with `overwrite`."""
+    out_dir = Path(out_dir)
+    if not overwrite and out_dir.is_dir() and is_run_folder(out_dir):
+        raise OutputPathError(
+            f"run folder {out_dir} holds an earlier run: pass --overwrite (overwrite=True) to replace it "
+            "(it stays intact until the new run is complete), or give another folder"
+        )
+    return check_output_dir(out_dir, "run folder", replaceable=is_run_folder if overwrite else None)
+
+
 def train(
     config: AgentConfig,
     out_dir: str | Path,
     *,
+    overwrite: bool = False,
     progress_bar: bool = True,
     tensorboard: bool = True,
     verbose: int = 0,
 ) -> dict:
-    """Train `config` into `out_dir` (see the module docstring); returns the training summary."""
+    """Train `config` into `out_dir` (see the module docstring); returns the training summary.
+    The device and the folder are checked before anything is created."""
+    check_torch_device(config.device)
+    out_dir = check_run_folder(out_dir, overwrite)
+    with folder_written_whole(out_dir, keep_on_error=True) as work:
+        return _train_in(config, work, progress_bar=progress_bar, tensorboard=tensorboard, verbose=verbose)
+
+
+def _train_in(config: AgentConfig, out_dir: Path, *, progress_bar: bool, tensorboard: bool, verbose: int) -> dict:
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
 
     from agents.callbacks import ProtocolEvalCallback
     from agents.envs import make_eval_env, make_vec_env
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(config.torch_threads)
     (out_dir / "monitor").mkdir(exist_ok=True)
     save_config(config, out_dir / CONFIG_NAME, summary={"status": "training"})
@@ -188,8 +238,9 @@ def build_ids(builds) -> dict:
 
 
 def save_agent(model, config: AgentConfig, out_dir: Path, summary: dict | None = None) -> Path:
-    """model.zip, vecnormalize.pkl and config.json, each written atomically; config last, so a
-    folder with a finished config.json holds a complete agent."""
+    """model.zip, vecnormalize.pkl and config.json (status "done" unless `summary` says otherwise),
+    each written atomically; config last, so a folder whose config.json says done holds a
+    complete agent. `train` does this inside the folder it builds whole."""
     out_dir = Path(out_dir)
     buf = io.BytesIO()
     model.save(buf)
@@ -197,7 +248,7 @@ def save_agent(model, config: AgentConfig, out_dir: Path, summary: dict | None =
     vec_normalize = model.get_vec_normalize_env()
     if vec_normalize is not None:  # pickled as VecNormalize.save does; it drops its venv
         atomic_write_bytes(out_dir / VECNORM_NAME, pickle.dumps(vec_normalize))
-    save_config(config, out_dir / CONFIG_NAME, summary=summary or {"status": "saved"})
+    save_config(config, out_dir / CONFIG_NAME, summary=summary or {"status": "done"})
     return out_dir / MODEL_NAME
 
 

@@ -1,7 +1,10 @@
-"""`dijit` command line. Each subcommand lives beside the code it drives and registers itself here.
+"""`dijit` command line. Each subcommand lives beside the code it drives; `COMMAND_MODULES` below
+lists them.
 
 A command module exposes `register(subparsers)`, which adds its parser and sets `func` to a
-callable taking the parsed args and returning an exit code.
+callable taking the parsed args and returning an exit code. `run_command` is the one boundary
+where expected errors (bad input, unwritable or unreadable paths, a failed calibration, a lost
+link) become one line on stderr and exit code 2; `DIJIT_TRACEBACK=1` shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ import importlib
 import os
 import sys
 
-# Heavy modules are imported only when their subcommand is registered, so `dijit --help` is quick.
+# Each imports its heavy dependencies inside its `func`, so `dijit --help` stays quick.
 COMMAND_MODULES = (
     "dijit_gym.commands.render",
     "dijit_gym.commands.bench",
@@ -21,6 +24,12 @@ COMMAND_MODULES = (
     "agents.cli",
     "hw_bridge.cli",
 )
+# What a command may raise for bad input or a failed device/file: the project's errors derive from
+# these (OutputPathError, CalibrationFileError, AgentFileError, ProtocolError: ValueError;
+# CalibrationError, CameraError, HeadNotConnectedError, DeviceNackError: RuntimeError;
+# LinkTimeoutError: OSError; CameraSdkMissingError: ImportError). JSON and Unicode decoding
+# errors are ValueErrors too.
+EXPECTED_ERRORS = (ValueError, OSError, RuntimeError, ImportError)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,14 +42,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def error_line(exc: BaseException) -> str:
+    """One line for an expected error; an OSError names its path."""
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror}"
+        if exc.filename2 is not None:
+            text = f"{exc.filename} -> {exc.filename2}: {exc.strerror}"
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
+
+
+def run_command(prog: str, args: argparse.Namespace) -> int:
+    """Run a parsed subcommand; expected errors are one line and exit code 2, Ctrl-C is 130."""
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except EXPECTED_ERRORS as exc:
+        if os.environ.get("DIJIT_TRACEBACK"):
+            raise
+        print(f"{prog}: error: {error_line(exc)}", file=sys.stderr)
+        return 2
+
+
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"dijit {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    return run_command(f"dijit {args.command}", args)
 
 
 if __name__ == "__main__":

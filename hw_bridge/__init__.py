@@ -21,6 +21,7 @@ from hw_bridge.cameras import (
     NoCameras,
     OpenCVCameras,
     SimulatedCameras,
+    TwinCameras,
 )
 from hw_bridge.emulator import VirtualTeensy, served_emulator
 from hw_bridge.errors import (
@@ -61,6 +62,7 @@ __all__ = [
     "SerialTransport",
     "SimulatedCameras",
     "TransportConfig",
+    "TwinCameras",
     "UnsafeCommandError",
     "VirtualTeensy",
     "open_cameras",
@@ -71,7 +73,10 @@ __all__ = [
 
 def open_cameras(kind: str | CameraSource, port: str, image_size=(640, 432), **camera_kwargs) -> CameraSource:
     """A camera source by name: "simulated" (the SimHead of the virtual Teensy serving `port` in
-    this process), "opencv" (cv2.VideoCapture, kwargs left/right), "ids" (IDS peak) or "none"."""
+    this process), "twin" (this host's copy of the simulated build the device reports, posed by
+    its reported motors: `dijit emulator` in another process; kwargs seed and SimHead's),
+    "opencv" (cv2.VideoCapture, kwargs left/right), "ids" (IDS peak, kwargs left_serial/
+    right_serial) or "none"."""
     if isinstance(kind, CameraSource):
         return kind
     size = (int(image_size[0]), int(image_size[1]))
@@ -80,10 +85,12 @@ def open_cameras(kind: str | CameraSource, port: str, image_size=(640, 432), **c
         if teensy is None:
             raise ValueError(
                 f"cameras='simulated' renders from a virtual Teensy in this process, and none serves "
-                f"{port!r}: start hw_bridge.VirtualTeensy(SimHead(...)) here, or use cameras='opencv' "
-                "or 'ids' with a real head"
+                f"{port!r}: start hw_bridge.VirtualTeensy(SimHead(...)) here, use cameras='twin' for an "
+                "emulator in another process (`dijit emulator`), or 'opencv' or 'ids' with a real head"
             )
         return SimulatedCameras(teensy.head, teensy.lock, size)
+    if kind == "twin":
+        return TwinCameras(image_size=size, **camera_kwargs)
     if kind == "opencv":
         return OpenCVCameras(image_size=size, **camera_kwargs)
     if kind == "ids":

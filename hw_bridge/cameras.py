@@ -1,8 +1,11 @@
-"""Camera sources for the hardware head: IDS (ids_peak), OpenCV capture, or simulated.
+"""Camera sources for the hardware head: IDS (ids_peak), OpenCV capture, a twin, or simulated.
 
 The real head's cameras are USB3 devices on the host, not behind the Teensy, so `HardwareHead`
 takes its images from one of these. `SimulatedCameras` renders from the SimHead behind an
-in-process virtual Teensy (the same physical state the serial link reports). Optical settings
+in-process virtual Teensy (the same physical state the serial link reports). `TwinCameras`
+renders from the host's own copy of the simulated build the device reports, posed by the motor
+values the device reports over the link: the cameras of `dijit emulator` in another process,
+whose images never cross the link (as a real head's never do). Optical settings
 (focus, exposure, gain, white balance) map to each source's own controls; what a source cannot
 set in hardware it says so (white balance is applied to the pixels on OpenCV sources).
 """
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 import abc
 import logging
+import re
 import threading
 from collections.abc import Callable
 
@@ -20,7 +24,7 @@ from dijit_gym.head import CAMERAS, OpticalSettings, check_camera
 from hw_bridge.errors import CameraSdkMissingError
 
 log = logging.getLogger("hw_bridge.cameras")
-CAMERA_KINDS = ("simulated", "opencv", "ids", "none")
+CAMERA_KINDS = ("simulated", "twin", "opencv", "ids", "none")
 IDS_MISSING = (
     "the IDS camera SDK (ids_peak) is not installed: install IDS peak from ids-imaging.com, then "
     '`pip install "dijit-gym[ids]"` (the `ids` extra), or use cameras="opencv" / "simulated"'
@@ -59,6 +63,9 @@ class CameraSource(abc.ABC):
     def locate_target(self) -> dict[str, np.ndarray | None] | None:
         """A faster target locator than marker detection, where the source has one."""
         return None
+
+    def attach(self, head) -> None:  # noqa: B027 (optional hook, most sources need nothing)
+        """Called by the connected `HardwareHead` that takes its images from this source."""
 
     @property
     def scene(self):
@@ -136,6 +143,91 @@ class SimulatedCameras(CameraSource):
     @property
     def scene(self):
         return _Locked(self._head.scene, self._lock)
+
+
+BUILD_ID = re.compile(r"^(nominal|seed(\d+))-[0-9a-f]+$")
+
+
+def twin_build(build_id: str) -> int | str:
+    """The simulated build whose id the device reports ("seed3-...": 3, "nominal-...": "nominal")."""
+    m = BUILD_ID.match(build_id)
+    if m is None:
+        raise CameraError(
+            f"the device reports build {build_id!r}, which is no simulated build (those are "
+            "'seedN-...' or 'nominal-...'): cameras='twin' is for `dijit emulator`; a real head needs "
+            "cameras='ids' or 'opencv'"
+        )
+    return "nominal" if m.group(2) is None else int(m.group(2))
+
+
+class TwinCameras(CameraSource):
+    """The cameras of a simulated head reached over a serial link from another process.
+
+    When the head connects, this source builds the host's own SimHead of the build the device
+    reports (refusing an id this host's twin does not reproduce). Before each capture, target
+    location or scene access it moves that twin to the motor values the device last reported as
+    applied (each STATE's `applied`), and lets the twin's servos settle, so the images follow what
+    the link says the servos were told. The twin's servo imperfections (deadband, backlash,
+    repeatability) are its own draw from the same build, not the device's; the scene (board,
+    target) is the twin's, so calibration and evaluation can show the board and place targets.
+    """
+
+    def __init__(self, image_size: tuple[int, int] = (640, 432), seed: int = 0, **sim_kwargs):
+        super().__init__(image_size)
+        self.seed, self.sim_kwargs = int(seed), dict(sim_kwargs)
+        self._twin = None
+        self._link = None
+        self._posed: tuple[int, ...] | None = None
+
+    def attach(self, head) -> None:
+        build = twin_build(head.build_id)
+        if self._twin is not None and self._twin.build_id == head.build_id:
+            self._link = head
+            return
+        from dijit_gym.sim import SimHead
+
+        twin = SimHead(build, image_size=self.image_size, seed=self.seed, **self.sim_kwargs)
+        if twin.build_id != head.build_id:
+            twin.close()
+            raise CameraError(
+                f"the device reports build {head.build_id!r}, but this host's twin of build {build!r} is "
+                f"{twin.build_id!r} (another version of the twin): run the emulator from the same dijit-gym"
+            )
+        self.close()
+        self._twin, self._link, self._posed = twin, head, None
+        for cam in CAMERAS:
+            twin.set_optics(cam, self._optics[cam])
+
+    def _follow(self):
+        """The twin, posed by the device's latest reported motor values."""
+        if self._twin is None or self._link is None:
+            raise CameraError("twin cameras render only once a HardwareHead has connected through them")
+        sample = self._link.latest_sample
+        if sample is not None:
+            applied = tuple(int(v) for v in sample.state.applied)
+            if applied != self._posed:
+                self._twin.move(np.asarray(applied, dtype=np.int64))
+                self._posed = applied
+        return self._twin
+
+    def capture(self) -> dict[str, np.ndarray]:
+        return self._follow().capture()
+
+    def locate_target(self):
+        return self._follow().locate_target()
+
+    @property
+    def scene(self):
+        return None if self._twin is None else self._follow().scene
+
+    def _apply_optics(self, camera: str, settings: OpticalSettings) -> None:
+        if self._twin is not None:
+            self._twin.set_optics(camera, settings)
+
+    def close(self) -> None:
+        twin, self._twin = self._twin, None
+        if twin is not None:
+            twin.close()
 
 
 class OpenCVCameras(CameraSource):

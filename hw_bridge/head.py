@@ -6,7 +6,8 @@ IMU pair that reflects the last command; a command the device has not taken afte
 `resend_after_states` states is resent (targets are absolute, so resending is safe). A request
 the step cap held back is slewed towards its target on the following ticks, one capped step per
 tick. After the serial link comes back the head repeats its handshake (limits, configuration,
-targets, enable). Images come from a `CameraSource`. close() relaxes the servos.
+targets, enable). Images come from a `CameraSource`, attached once the device has said which
+build it is. close() relaxes the servos.
 """
 
 from __future__ import annotations
@@ -140,7 +141,13 @@ class HardwareHead(Head):
         try:
             self.transport.open(self.config.connect_timeout_s)
             self._handshake(enable=self.config.enable_on_connect)
+            self.cameras.attach(self)  # a twin source needs the device's build id
         except BaseException:
+            if self.transport.connected:
+                try:
+                    self.transport.request(p.Relax(), self.config.request_timeout_s, 1)
+                except (LinkTimeoutError, LinkLostError, DeviceNackError) as exc:
+                    log.warning("could not relax the servos: %s", exc)
             self.transport.close()
             self._closed = True
             raise

@@ -220,9 +220,11 @@ def load_calibration(
     if not path.is_file():
         raise CalibrationFileError(f"no calibration file at {path}; run `dijit calibrate` first")
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CalibrationFileError(f"calibration file {path} is damaged (not valid JSON: {exc})") from exc
+        raise CalibrationFileError(f"calibration file {path} is damaged (not valid JSON: {exc})") from None
+    except OSError as exc:
+        raise CalibrationFileError(f"calibration file {path} cannot be read ({exc.strerror or exc})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
         raise CalibrationFileError(f"{path} is not a dijit-gym homography calibration file")
     if doc.get("format_version") != FORMAT_VERSION:

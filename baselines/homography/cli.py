@@ -1,13 +1,15 @@
-"""`dijit calibrate`: collect the homography calibration of one head and store it."""
+"""`dijit calibrate`: collect the homography calibration of one head and store it.
+
+Every output path is checked before the sweep; against a head on a serial port (`--backend
+hardware`) the camera source is chosen with `--cameras` (twin for `dijit emulator`).
+"""
 
 from __future__ import annotations
-
-import sys
 
 
 def register(subparsers) -> None:
     from baselines.homography import defaults
-    from dijit_gym.evaluation.cli import add_build_arguments
+    from dijit_gym.evaluation.cli import add_backend_arguments, add_build_arguments
 
     p = subparsers.add_parser(
         "calibrate",
@@ -47,8 +49,7 @@ def register(subparsers) -> None:
         metavar=("LOW", "HIGH"),
         help=f"tilt motor values to cover (default {defaults.TILT_RANGE[0]} {defaults.TILT_RANGE[1]})",
     )
-    p.add_argument("--backend", choices=("mujoco", "hardware"), default="mujoco")
-    p.add_argument("--port", default=None, help="serial port of the real head (--backend hardware)")
+    add_backend_arguments(p)
     p.add_argument("--save-images", default=None, metavar="DIR", help="also keep every view's images (PNG)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -58,26 +59,31 @@ def run(args) -> int:
     import gymnasium as gym
 
     import dijit_gym  # noqa: F401  (registers the ids)
-    from baselines.homography.calibration import CalibrationConfig, CalibrationError, calibrate
+    from baselines.homography.calibration import CalibrationConfig, calibrate
     from baselines.homography.calibration_file import default_calibration_path, save_calibration
-    from dijit_gym.evaluation.cli import build_of
+    from dijit_gym.atomic import check_output_dir, check_output_file
+    from dijit_gym.evaluation.cli import build_of, hardware_env_kwargs
 
     config = CalibrationConfig(
         step_deg=args.step_deg, pan_range=tuple(args.pan_range), tilt_range=tuple(args.tilt_range)
     )
+    env_kw = hardware_env_kwargs(args)
+    if args.out is not None:
+        check_output_file(args.out, "calibration file")
+    if args.save_images is not None:
+        check_output_dir(args.save_images, "image folder", replaceable=lambda _: True)
     build = build_of(args)
-    build_kw = {"build": build} if isinstance(build, str) else {"build_seed": build}
-    env_kw = {"port": args.port} if args.backend == "hardware" else {}
+    build_kw = {} if env_kw else ({"build": build} if isinstance(build, str) else {"build_seed": build})
     env = gym.make("Dijit/Fixation-v0", image_size=tuple(args.image_size), backend=args.backend, **build_kw, **env_kw)
     try:
         head = env.unwrapped.head
+        path = check_output_file(
+            args.out or default_calibration_path(head.build_id, head.image_size), "calibration file"
+        )
         cal = calibrate(head, config, progress=not args.no_progress, image_dir=args.save_images)
-    except CalibrationError as exc:
-        print(f"dijit calibrate: error: {exc}", file=sys.stderr)
-        return 2
     finally:
         env.close()
-    path = save_calibration(cal, args.out or default_calibration_path(cal.build_id, cal.image_size))
+    path = save_calibration(cal, path)
     n_views = sum(c.valid.size for c in cal.cameras.values())
     print(
         f"calibrated build {cal.build_id} in {cal.duration_s:.1f} s: "

@@ -9,6 +9,7 @@ import numpy as np
 
 from baselines.homography.calibration_file import (
     Calibration,
+    CalibrationFileError,
     default_calibration_path,
     load_calibration,
     save_calibration,
@@ -91,6 +92,11 @@ def load_or_calibrate(
     if path.is_file() or not calibrate_if_missing:
         return load_calibration(path, build_id=head.build_id, image_size=tuple(head.image_size))
     from baselines.homography.calibration import calibrate
+    from dijit_gym.atomic import check_output_file
+
+    if os.path.lexists(path):
+        raise CalibrationFileError(f"calibration path {path} is not a file (a folder?); give a calibration file")
+    check_output_file(path, "calibration file")  # before calibrating, not after
 
     cal = calibrate(head, config, progress=progress)
     save_calibration(cal, path)

@@ -14,7 +14,8 @@ import json
 from pathlib import Path
 
 BASELINES = ("homography", "naive")
-DEMO_TIMESTEPS = 100_000  # about 3-4 minutes here; already below the homography's error
+# Most of the demo's time (minutes; it scales with the CPU's speed); already below the homography's error.
+DEMO_TIMESTEPS = 100_000
 
 
 def register(subparsers) -> None:
@@ -31,12 +32,14 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dijit_gym.atomic import check_output_dir
     from dijit_gym.commands import render
     from dijit_gym.evaluation.evaluate import evaluate
     from dijit_gym.evaluation.report import markdown_table
 
     if args.timesteps < 0:
         raise ValueError(f"--timesteps must be >= 0, got {args.timesteps}")
+    check_output_dir(args.out, "demo folder", replaceable=lambda _: True)  # its parts are replaced one by one
     args.out.mkdir(parents=True, exist_ok=True)
     render.run(
         argparse.Namespace(
@@ -67,7 +70,7 @@ def _train_and_compare(args: argparse.Namespace) -> None:
         agents.preset("features"), build_seeds=(args.build_seed,), total_timesteps=args.timesteps
     )
     print(f"training the features PPO agent for {args.timesteps} saccades on build {args.build_seed} ...")
-    agents.train(config, agent_dir)
+    agents.train(config, agent_dir, overwrite=True)  # the demo's own folder: a rerun replaces it
     compare_dir = args.out / "comparison"
     rows = compare([agent_dir], [args.build_seed], compare_dir, baselines=("homography", "naive", "random"))
     print(markdown(rows))

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
+import os
 
 from dijit_gym.evaluation.policies import POLICY_NAMES
+
+CLI_CAMERAS = ("twin", "opencv", "ids")
 
 
 def image_size(text: str) -> tuple[int, int]:
@@ -40,6 +42,54 @@ def build_of(args) -> int | str:
     return args.build if args.build is not None else (0 if args.build_seed is None else args.build_seed)
 
 
+def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
+    """--backend mujoco|hardware, --port, --cameras and the camera choice, shared with `dijit calibrate`."""
+    parser.add_argument("--backend", choices=("mujoco", "hardware"), default="mujoco", help="default: mujoco")
+    parser.add_argument(
+        "--port", default=None, help="serial port of the head (--backend hardware), or the one `dijit emulator` prints"
+    )
+    parser.add_argument(
+        "--cameras",
+        choices=CLI_CAMERAS,
+        default=None,
+        help="--backend hardware: twin (this host renders the simulated build the device reports, posed by "
+        "the motor values it reports: for `dijit emulator`), opencv or ids (a real head's cameras)",
+    )
+    parser.add_argument(
+        "--camera-left", default=None, metavar="SOURCE", help="opencv: device index, file or URL; ids: serial number"
+    )
+    parser.add_argument("--camera-right", default=None, metavar="SOURCE", help="the same for the right camera")
+
+
+def hardware_env_kwargs(args) -> dict:
+    """Env kwargs for the chosen backend (port, hardware_kwargs); ValueError for a bad combination."""
+    camera_given = args.cameras is not None or args.camera_left is not None or args.camera_right is not None
+    if args.backend != "hardware":
+        if args.port is not None or camera_given:
+            raise ValueError("--port, --cameras and --camera-left/--camera-right are for --backend hardware")
+        return {}
+    if args.build is not None or args.build_seed is not None:
+        raise ValueError("--build and --build-seed choose a simulated head; a hardware head reports its build")
+    if args.port is None:
+        raise ValueError("--backend hardware needs --port (e.g. /dev/ttyACM0, or the path `dijit emulator` prints)")
+    if not os.path.exists(args.port):
+        raise ValueError(f"no serial port at {args.port} (is the head plugged in, or `dijit emulator` running?)")
+    if args.cameras is None:
+        raise ValueError(
+            f"--backend hardware needs --cameras: one of {', '.join(CLI_CAMERAS)} (twin for `dijit emulator`)"
+        )
+    camera_kwargs = {}
+    sources = {"left": args.camera_left, "right": args.camera_right}
+    if args.cameras == "twin":
+        if camera_given and (args.camera_left is not None or args.camera_right is not None):
+            raise ValueError("--camera-left/--camera-right are for --cameras opencv or ids")
+    elif args.cameras == "opencv":
+        camera_kwargs = {k: int(v) if v.isdigit() else v for k, v in sources.items() if v is not None}
+    else:
+        camera_kwargs = {f"{k}_serial": v for k, v in sources.items() if v is not None}
+    return {"port": args.port, "hardware_kwargs": {"cameras": args.cameras, "camera_kwargs": camera_kwargs}}
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "evaluate",
@@ -55,7 +105,13 @@ def register(subparsers) -> None:
         help="homography (calibrates the build first if needed), naive, random, or ppo:PATH",
     )
     add_build_arguments(p)
-    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default out/eval/POLICY_BUILD)")
+    add_backend_arguments(p)
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="output folder, new, empty or an earlier report (default out/eval/POLICY_BUILD)",
+    )
     p.add_argument(
         "--calibration",
         default=None,
@@ -90,8 +146,9 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from dijit_gym.evaluation.evaluate import evaluate
+    from dijit_gym.evaluation.evaluate import check_report_dir, default_out_dir, evaluate
     from dijit_gym.evaluation.protocol import ProtocolConfig
+    from dijit_gym.evaluation.report import markdown_table
 
     config = ProtocolConfig(
         n_home=args.trials[0],
@@ -100,22 +157,22 @@ def run(args) -> int:
         repeats=args.repeatability[1],
         seed=args.seed,
     )
-    try:
-        report, out_dir = evaluate(
-            args.policy,
-            build=build_of(args),
-            out_dir=args.out,
-            config=config,
-            calibration_path=args.calibration,
-            obs_mode=args.obs_mode,
-            image_size=args.image_size,
-            progress=not args.no_progress,
-        )
-    except RuntimeError as exc:  # calibration failed (board not in view), a target could not be placed
-        print(f"dijit evaluate: error: {exc}", file=sys.stderr)
-        return 2
-    from dijit_gym.evaluation.report import markdown_table
-
+    env_kwargs = hardware_env_kwargs(args)
+    build = build_of(args)
+    out = args.out if args.out is not None else default_out_dir(args.policy, "hardware" if env_kwargs else build)
+    check_report_dir(out)  # before the protocol, not after it
+    report, out_dir = evaluate(
+        args.policy,
+        build=build,
+        out_dir=out,
+        config=config,
+        calibration_path=args.calibration,
+        obs_mode=args.obs_mode,
+        image_size=args.image_size,
+        backend=args.backend,
+        env_kwargs=env_kwargs,
+        progress=not args.no_progress,
+    )
     print(markdown_table(report))
     print(f"wrote {out_dir}/report.json, report.md, amplitude_vs_error.png")
     return 0

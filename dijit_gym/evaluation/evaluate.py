@@ -1,4 +1,10 @@
-"""One call from a policy name to report.json, the Markdown table and the amplitude/error plot."""
+"""One call from a policy name to report.json, the Markdown table and the amplitude/error plot.
+
+The output folder is checked before the protocol runs and written whole: the three files are
+built in a sibling folder and renamed into place together, so a folder never holds the report of
+one run beside the plot of another. An existing folder is replaced only when it holds nothing but
+an earlier report.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +12,7 @@ import dataclasses
 import re
 from pathlib import Path
 
+from dijit_gym.atomic import check_output_dir, folder_written_whole
 from dijit_gym.evaluation.plots import save_amplitude_error_plot
 from dijit_gym.evaluation.policies import make_policy
 from dijit_gym.evaluation.protocol import ProtocolConfig, run_protocol
@@ -13,6 +20,18 @@ from dijit_gym.evaluation.report import build_report, markdown_table, write_json
 
 ENV_ID = "Dijit/Fixation-v0"
 REPORT_NAME, TABLE_NAME, PLOT_NAME = "report.json", "report.md", "amplitude_vs_error.png"
+REPORT_FILES = (REPORT_NAME, TABLE_NAME, PLOT_NAME)
+
+
+def is_report_folder(path: Path) -> bool:
+    """A folder holding an earlier report and nothing else: safe to replace whole."""
+    names = {p.name for p in Path(path).iterdir()}
+    return REPORT_NAME in names and names <= set(REPORT_FILES)
+
+
+def check_report_dir(out_dir) -> Path:
+    """OutputPathError unless `out_dir` can take a report (new, empty, or an earlier report)."""
+    return check_output_dir(out_dir, "report folder", replaceable=is_report_folder)
 
 
 def make_env(build, *, obs_mode: str = "features", image_size=(640, 432), backend: str = "mujoco", **kwargs):
@@ -53,7 +72,7 @@ def evaluate(
 ) -> tuple[dict, Path]:
     """Run the protocol for `policy` on one build; write the three files; return (report, out_dir)."""
     config = config or ProtocolConfig()
-    out_dir = Path(out_dir) if out_dir is not None else default_out_dir(policy, build)
+    out_dir = check_report_dir(out_dir if out_dir is not None else default_out_dir(policy, build))
     env = make_env(build, obs_mode=obs_mode, image_size=image_size, backend=backend, **(env_kwargs or {}))
     try:
         pol = make_policy(policy, env, calibration_path=calibration_path, seed=config.seed, progress=progress)
@@ -75,7 +94,7 @@ def evaluate(
             }
         report = build_report(
             policy=policy,
-            build_seed=build if isinstance(build, int) else None,
+            build_seed=build if isinstance(build, int) and backend == "mujoco" else None,
             build_id=head.build_id,
             trials=result.trials,
             repeatability=result.repeatability,
@@ -85,10 +104,12 @@ def evaluate(
         )
     finally:
         env.close()
-    write_json(report, out_dir / REPORT_NAME)
-    write_markdown(report, out_dir / TABLE_NAME)
-    save_amplitude_error_plot(result.trials, out_dir / PLOT_NAME, title=f"{policy}, build {report['build_id']}")
+    check_report_dir(out_dir)  # again: the protocol took a while
+    with folder_written_whole(out_dir) as work:
+        write_json(report, work / REPORT_NAME)
+        write_markdown(report, work / TABLE_NAME)
+        save_amplitude_error_plot(result.trials, work / PLOT_NAME, title=f"{policy}, build {report['build_id']}")
     return report, out_dir
 
 
-__all__ = ["evaluate", "make_env", "markdown_table", "default_out_dir"]
+__all__ = ["check_report_dir", "default_out_dir", "evaluate", "is_report_folder", "make_env", "markdown_table"]
