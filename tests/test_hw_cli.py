@@ -1,10 +1,16 @@
-"""`dijit emulator`: a virtual Teensy in its own process, reached over its pty."""
+"""`dijit emulator`: a virtual Teensy in its own process, reached over its pty; `dijit calibrate`
+and `dijit evaluate --backend hardware --cameras twin` against it, as the README shows."""
 
+import json
 import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
+import pytest
+
+import dijit_gym
 from hw_bridge import protocol as p
 from hw_bridge.cli import register
 from hw_bridge.transport import SerialTransport, TransportConfig
@@ -57,3 +63,79 @@ def test_register_adds_the_subcommand():
     register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["emulator", "--build", "3", "--seconds", "1"])
     assert args.command == "emulator" and args.build == "3" and callable(args.func)
+
+
+REPO = Path(dijit_gym.__file__).resolve().parents[1]  # subprocesses run the code under test
+
+
+def _dijit(*args, **kwargs):
+    env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(REPO))
+    cmd = [sys.executable, "-m", "dijit_gym.cli", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300, **kwargs)
+
+
+@pytest.fixture
+def emulator(tmp_path):
+    """`dijit emulator --build 3` in its own process, on a real pty; yields its port."""
+    env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(REPO))
+    cmd = [sys.executable, "-m", "dijit_gym.cli", "emulator", "--build", "3", "--size", "320", "216"]
+    cmd += ["--link-dir", str(tmp_path), "--seconds", "240"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        port = proc.stdout.readline().strip()
+        assert port == str(tmp_path / "ttyDIJIT0"), proc.stderr.read()
+        yield port
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+def test_calibrate_over_the_link_of_a_separate_emulator_process(emulator, tmp_path):
+    """The README's hardware example, with a small sweep: the calibration file belongs to the
+    build the device reports, and each view's homography was fitted from the twin's images."""
+    from baselines.homography.calibration_file import load_calibration
+
+    out = tmp_path / "cal.json"
+    args = ["calibrate", "--backend", "hardware", "--port", emulator, "--cameras", "twin"]
+    args += ["--image-size", "320x216", "--pan-range", "0", "5", "--tilt-range", "0", "5", "--out", str(out)]
+    result = _dijit(*args, "--no-progress")
+    assert result.returncode == 0, result.stderr
+    cal = load_calibration(out, image_size=(320, 216))
+    assert cal.build_id.startswith("seed3-") and not cal.skipped
+    for camera in cal.cameras.values():
+        assert camera.valid.all() and camera.n_corners.min() >= 6
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--backend", "hardware", "--port", "{tmp}/none"], "no serial port"),
+        (["--backend", "hardware", "--port", "{tmp}"], "needs --cameras"),
+        (["--backend", "hardware", "--port", "{tmp}", "--cameras", "twin", "--build-seed", "2"], "reports its build"),
+        (["--cameras", "twin"], "are for --backend hardware"),
+    ],
+)
+def test_hardware_options_are_checked_before_connecting(tmp_path, capsys, args, needle):
+    from dijit_gym.cli import main
+
+    args = [a.format(tmp=tmp_path) for a in args]
+    assert main(["calibrate", *args, "--out", str(tmp_path / "c.json")]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.slow
+def test_calibrate_then_evaluate_over_a_separate_emulator(emulator, tmp_path):
+    """A wider sweep, then the homography controller scored over the same link (about 30 s)."""
+    cal = tmp_path / "cal.json"
+    common = ["--backend", "hardware", "--port", emulator, "--cameras", "twin", "--image-size", "320x216"]
+    result = _dijit("calibrate", *common, "--step-deg", "10", "--out", str(cal), "--no-progress")
+    assert result.returncode == 0, result.stderr
+    out = tmp_path / "eval"
+    args = ["evaluate", *common, "--calibration", str(cal), "--trials", "6", "4", "--repeatability", "0", "0"]
+    result = _dijit(*args, "--out", str(out), "--no-progress")
+    assert result.returncode == 0, result.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["backend"] == "hardware" and report["build_id"].startswith("seed3-")
+    assert report["build_seed"] is None and report["trials"] == 10
+    assert report["eyes"]["left"]["corrective"]["mean_deg"] < 3.0
