@@ -175,3 +175,14 @@ def test_os_errors_name_their_path():
 
     assert error_line(PermissionError(13, "Permission denied", "/some/where")) == "/some/where: Permission denied"
     assert error_line(ValueError("two\nlines")) == "two lines"
+
+
+@pytest.mark.parametrize("content", [b"\xff{}", b"[1, 2]"])
+def test_a_damaged_report_is_refused_naming_it(tmp_path, content):
+    from dijit_gym.evaluation.report import load_report
+
+    path = tmp_path / "report.json"
+    path.write_bytes(content)
+    with pytest.raises(ValueError) as exc:
+        load_report(path)
+    assert str(path) in str(exc.value)

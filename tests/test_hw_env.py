@@ -96,3 +96,36 @@ def test_hardware_backend_with_real_cameras_fails_cleanly_without_them(cameras, 
                 "camera_kwargs": {"left": str(tmp_path / "none.avi")} if cameras == "opencv" else {},
             },
         )
+
+
+def test_twin_cameras_follow_the_motors_the_device_reports():
+    """Twin cameras (the host's own copy of the build the device reports) see the target where the
+    emulated head's own cameras see it, after a move made over the link."""
+    from hw_bridge import open_hardware_head
+
+    target = np.array([0.9, 0.06, 0.04])
+    with (
+        VirtualTeensy(SimHead(3, image_size=SIZE, **QUIET)) as teensy,
+        open_hardware_head(teensy.port, cameras="twin", image_size=SIZE, camera_kwargs=QUIET) as head,
+    ):
+        assert head.scene is not None and head.scene.head is not teensy.head  # the host's own twin
+        for values in ([8, -4, 0, 8, -4, 0, 0, 0, 0], [-6, 5, 0, -6, 5, 0, 0, 0, 0]):
+            head.move(values)
+            head.scene.place_target(head.scene.eye_midpoint + target)
+            with teensy.lock:
+                teensy.head.scene.place_target(teensy.head.scene.eye_midpoint + target)
+                device_view = teensy.head.locate_target()
+            twin_view = head.locate_target()
+            assert np.array_equal(head.scene.head.state.motor_command, values)
+            for cam in ("left", "right"):
+                # a 14 deg move shifts the target by about 50 px; the twin differs by its own servo scatter only
+                assert np.linalg.norm(twin_view[cam] - device_view[cam]) < 2.0, cam
+
+
+def test_twin_cameras_refuse_a_device_that_is_no_simulated_build():
+    from hw_bridge import CameraError, open_hardware_head
+
+    with VirtualTeensy(SimHead(3, image_size=SIZE), build_id="dijit-01") as teensy:
+        with pytest.raises(CameraError, match="no simulated build"):
+            open_hardware_head(teensy.port, cameras="twin", image_size=SIZE)
+        assert not teensy.core.enabled  # refused after the handshake: the servos are relaxed again

@@ -9,9 +9,9 @@ move together, so one capture serves both cameras.
 Every view is approached from the same side (from `approach_deg` below in pan and tilt), so that
 servo deadband and gear backlash leave each view on the same side of its play. The paper does
 not say how its views were approached. A plain serpentine sweep puts alternate rows on opposite
-sides of the play, and the c_k then disagree with each other by up to its width. Measured on the
-twin with the full protocol (primary mean error, left/right, builds 0, 1, 2): serpentine
-0.97/0.96, 0.90/1.10, 1.03/1.01 deg; approached from below 0.99/0.85, 0.93/0.90, 1.00/0.85 deg.
+sides of the play, and the c_k then disagree with each other by up to its width. (Figures
+measured on an earlier version of the twin were dropped; to compare on this one, score a
+calibration made with `CalibrationConfig(approach_deg=0)`, a serpentine sweep, beside the default.)
 
 The same code drives the simulated and the real head: it only moves motors, waits for them to
 settle, and captures. On the simulated head it shows the board first (`head.scene.show_board`).
@@ -46,7 +46,7 @@ class CalibrationConfig:
     pan_range: tuple[int, int] = defaults.PAN_RANGE
     tilt_range: tuple[int, int] = defaults.TILT_RANGE
     cameras: tuple[str, ...] = CAMERAS
-    min_corners: int = 6  # non-collinear corners needed for a stable homography (MEASURED.md)
+    min_corners: int = 6  # 4 determine a homography; 2 more against one bad corner (an estimate)
     max_rms_px: float = 3.0  # a fit worse than this is a misdetection, not a view
     # Approach every view from this many degrees below in pan and tilt (0: straight from the last
     # view), so backlash and deadband leave every view on the same side of its play.

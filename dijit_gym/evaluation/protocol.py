@@ -6,9 +6,11 @@ and 15 % above 12 deg; the error of each eye after the primary saccade, and afte
 saccade made only where the primary error exceeded 1 deg. Repeatability: 10 target positions x
 10 saccades from home.
 
-The harness only uses the env's public API (reset options, step, info) and the policy's
+The harness drives the env through reset options, step and info, and the policy only through
 `predict(obs, state, episode_start, deterministic)`, so PPO agents are scored exactly like the
-baselines. Records are plain dicts (see `stats`), so the statistics are pure and testable.
+baselines. Beyond the Gymnasium API it reads `env.unwrapped.head` (intrinsics, and
+`locate_target()` in pixel modes) and `corrective_threshold_deg`. Records are plain dicts (see
+`stats`), so the statistics are pure and testable.
 """
 
 from __future__ import annotations

@@ -143,10 +143,10 @@ def write_json(doc: dict, path: str | os.PathLike) -> Path:
 def load_report(path: str | os.PathLike) -> dict:
     path = Path(path)
     try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"cannot read evaluation report {path}: {exc}") from exc
-    if doc.get("format") != REPORT_FORMAT or doc.get("format_version") != REPORT_VERSION:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"cannot read evaluation report {path}: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("format") != REPORT_FORMAT or doc.get("format_version") != REPORT_VERSION:
         raise ValueError(f"{path} is not a version-{REPORT_VERSION} dijit-gym evaluation report")
     return doc
 
