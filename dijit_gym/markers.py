@@ -1,7 +1,8 @@
 """The calibration ChArUco board and the ArUco target marker, defined once for scene and detector.
 
-The board follows what was measured to cover a +/-20 deg pan/tilt sweep at 0.7 m
-(shared/MEASURED.md): 12 x 9 squares of 60 mm. The target is an ArUco marker from another
+The board is sized to cover a +/-20 deg pan/tilt sweep at 0.7 m: 12 x 9 squares of 60 mm
+(measured in an early prototype of this project: an 8 x 6 board of 40 mm squares at 0.7 m lost
+all its corners at 20 deg tilt). The target is an ArUco marker from another
 dictionary, so it can never be mistaken for a board marker (the paper's experiment: an ArUco
 marker whose centre OpenCV detects).
 """

@@ -1,8 +1,10 @@
 """`dijit emulator`: a virtual Teensy on a pseudo-terminal, backed by a simulated head.
 
-It prints the port to give the host (`DijitEnv(backend="hardware", port=...)` in another process
-needs cameras="opencv"/"ids"; simulated cameras need the emulator in the same process) and
-serves until interrupted or `--seconds` have passed. A port link left by an emulator that was
+It prints the port to give the host: `DijitEnv(backend="hardware", port=...)` or the CLI's
+`--backend hardware --port PATH` in another process, with `cameras="twin"` (the host renders its
+own twin of the build the device reports, at the motor values the device reports) or real
+cameras; `cameras="simulated"` needs the emulator in the same process.
+It serves until interrupted or `--seconds` have passed. A port link left by an emulator that was
 killed (SIGKILL) is replaced; a live one is not (exit code 2). Also runs alone:
 `python -m hw_bridge.cli emulator`.
 """
@@ -104,11 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m hw_bridge.cli")
     register(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except ValueError as exc:
-        print(f"emulator: error: {exc}", file=sys.stderr)
-        return 2
+    from dijit_gym.cli import run_command
+
+    return run_command("emulator", args)
 
 
 if __name__ == "__main__":
