@@ -145,6 +145,10 @@ class SerialTransport:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
+        self._mark_failed()
+
+    def _mark_failed(self) -> None:
+        """Close the port for good and wake every caller waiting on the link."""
         with self._state_lock:
             self._close_port()
             self._failed = True
@@ -272,12 +276,7 @@ class SerialTransport:
         finally:
             if not self._stop.is_set() and not self._failed:
                 log.error("serial reader %s ended: the link is marked failed", self.port)
-                with self._state_lock:
-                    self._close_port()
-                    self._failed = True
-                    self._link_up.notify_all()
-                for slot in list(self._pending.values()):
-                    slot.event.set()
+                self._mark_failed()
 
     def _pump(self) -> None:
         """One pass of the reader: reopen or read, decode, dispatch, heartbeat."""
