@@ -2,14 +2,22 @@
 
 Floors: bare `mj_step` for the same simulated time (features mode), plus a bare reused
 `mujoco.Renderer` drawing the same frames (pixels mode). The ratio env time / floor time is the
-overhead the environment adds. This machine's speed drifts within a second, so the floor work is
-interleaved with the env's: in features mode each env step is followed at once by the floor
-physics for the ticks it simulated; in pixels mode (where switching GL contexts every step would
-slow both) env and floor alternate in short rounds. Reported: totals and the median round.
+overhead the environment adds. A floor only means something if it does the same work under the
+same settings, so the render floor takes the env renderer's own (`floor_renderer`): no
+multisampling, shadows and reflections off, the head's own body hidden, a framebuffer of exactly
+one image of the env's size, the backdrop sampled as the env samples it, and the same llvmpipe
+threading (Mesa fixes it per process; both are chosen by `dijit_gym.sim.render` for this width).
+It draws one image per pass, where the env draws both eyes in one stereo pass.
+
+This machine's speed drifts within a second, so the floor work is interleaved with the env's: in
+features mode each env step is followed at once by the floor physics for the ticks it simulated;
+in pixels mode (where switching GL contexts every step would slow both) env and floor alternate
+in short rounds. Reported: totals and the median round.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import statistics
@@ -20,10 +28,28 @@ import mujoco
 import numpy as np
 
 import dijit_gym  # noqa: F401  (registers the ids)
-from dijit_gym.sim.render import HEAD_BODY_GROUP
+from dijit_gym.sim.render import (
+    HEAD_BODY_GROUP,
+    _choose_rasterizer_threads,
+    _sample_scenery_from_nearest_mipmap,
+)
 from dijit_gym.sim.tick_loop import c_kernel_available
 
 TARGETS = {"features_overhead_ratio_max": 1.5, "pixels_env_steps_per_s_min": 400}
+MAX_SECONDS = 3600.0  # per measurement; more is a typo, not a benchmark
+
+
+def check_seconds(seconds) -> float:
+    """`seconds` as a float in (0, MAX_SECONDS]; ValueError naming the range otherwise."""
+    ok = isinstance(seconds, (int, float)) and not isinstance(seconds, bool)
+    if not ok or not math.isfinite(seconds) or not 0 < seconds <= MAX_SECONDS:
+        raise ValueError(f"seconds must be a number in (0, {MAX_SECONDS:g}], got {seconds!r}")
+    return float(seconds)
+
+
+def missed_targets(result: dict) -> list[str]:
+    """The names of the targets a `run_env_benchmark` result missed (empty: all met)."""
+    return [name for name, met in result["pass"].items() if not met]
 
 
 class _EnvRunner:
@@ -70,6 +96,51 @@ class _EnvRunner:
         self.env.close()
 
 
+def floor_renderer(model: mujoco.MjModel, width: int, height: int) -> tuple[mujoco.Renderer, mujoco.MjvOption]:
+    """A bare `mujoco.Renderer` for (width, height) images with the env renderer's settings.
+
+    Returns the renderer and the scene option to pass to its `update_scene`. The model's
+    multisampling and framebuffer size are changed only while the GL context is made.
+    """
+    saved_samples = model.vis.quality.offsamples
+    saved_size = (model.vis.global_.offwidth, model.vis.global_.offheight)
+    model.vis.quality.offsamples = 0
+    model.vis.global_.offwidth, model.vis.global_.offheight = int(width), int(height)
+    _choose_rasterizer_threads(int(width))  # the same decision the env's renderer makes for this width
+    try:
+        renderer = mujoco.Renderer(model, height=int(height), width=int(width))
+    finally:
+        model.vis.quality.offsamples = saved_samples
+        model.vis.global_.offwidth, model.vis.global_.offheight = saved_size
+    _sample_scenery_from_nearest_mipmap(model, renderer._mjr_context)  # its context is current
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+    option = mujoco.MjvOption()
+    option.geomgroup[HEAD_BODY_GROUP] = 0  # the eye views leave out the head's own body
+    return renderer, option
+
+
+def renderer_settings(context: mujoco.MjrContext, scene: mujoco.MjvScene, option: mujoco.MjvOption) -> dict:
+    """What decides a render's cost and content, as plain values (to compare two renderers).
+
+    Shadows and reflections count as on only where the flag is on and the model has something
+    to draw with them (a shadow-casting light and a shadow map; a reflective material).
+    """
+    model_shadows = context.shadowSize > 0 and any(scene.lights[i].castshadow for i in range(scene.nlight))
+    return {
+        "offsamples": int(context.offSamples),
+        "framebuffer": [int(context.offWidth), int(context.offHeight)],
+        "shadows": bool(scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW]) and model_shadows,
+        "reflections": bool(scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION]) and _any_reflective(scene),
+        "hidden_geom_groups": [i for i, shown in enumerate(option.geomgroup) if not shown],
+        "llvmpipe_threads": os.environ.get("LP_NUM_THREADS", "default"),
+    }
+
+
+def _any_reflective(scene: mujoco.MjvScene) -> bool:
+    return any(scene.geoms[i].reflectance > 0 for i in range(scene.ngeom))
+
+
 class _Floors:
     """Bare MuJoCo doing the same physics and drawing the same frames, with nothing around it."""
 
@@ -80,6 +151,7 @@ class _Floors:
         self.substeps = round(1 / 60 / model.opt.timestep)
         self._renderer = None
         self._size = size
+        self.settings = None
 
     def physics(self, ticks: int) -> float:
         data, start = self.data, time.perf_counter()
@@ -92,11 +164,11 @@ class _Floors:
     def render(self, frames: int) -> float:
         if self._renderer is None:
             mujoco.mj_forward(self.model, self.data)
-            self._renderer = mujoco.Renderer(self.model, height=self._size[1], width=self._size[0])
-            self._option = mujoco.MjvOption()
-            self._option.geomgroup[HEAD_BODY_GROUP] = 0  # the eye views leave out the head's own body too
+            self._renderer, self._option = floor_renderer(self.model, *self._size)
             self._renderer.update_scene(self.data, camera="left", scene_option=self._option)
             self._renderer.render()
+            r = self._renderer
+            self.settings = renderer_settings(r._mjr_context, r.scene, self._option)
         renderer, start = self._renderer, time.perf_counter()
         for i in range(frames):
             renderer.update_scene(self.data, camera="left" if i % 2 == 0 else "right", scene_option=self._option)
@@ -110,7 +182,7 @@ class _Floors:
 
 def _measure(obs_mode: str, seconds: float, rounds: int) -> dict:
     runner = _EnvRunner(obs_mode)
-    floors = _Floors(runner.head.model)
+    floors = _Floors(runner.head.model, runner.env.unwrapped.obs_image_size)
     per_round = []
     for _ in range(rounds):
         if runner.pixels:
@@ -124,6 +196,7 @@ def _measure(obs_mode: str, seconds: float, rounds: int) -> dict:
     runner.close()
     floors.close()
     steps, env_s = sum(r["steps"] for r in per_round), sum(r["s"] for r in per_round)
+    frames = sum(r["frames"] for r in per_round)
     physics_s, render_s = sum(r["physics_s"] for r in per_round), sum(r["render_s"] for r in per_round)
     return {
         "env_steps_per_s": steps / env_s,
@@ -133,9 +206,11 @@ def _measure(obs_mode: str, seconds: float, rounds: int) -> dict:
         "overhead_ratio_rounds": [round(r["ratio"], 3) for r in per_round],
         "env_steps_per_s_median_round": statistics.median(r["steps"] / r["s"] for r in per_round),
         "ticks_per_step": sum(r["ticks"] for r in per_round) / steps,
-        "frames_per_step": sum(r["frames"] for r in per_round) / steps,
+        "frames_per_step": frames / steps,
         "physics_floor_s": physics_s,
         "render_floor_s": render_s,
+        "render_floor_ms_per_image": 1e3 * render_s / frames if frames else None,
+        "floor_renderer": floors.settings,
         "env_s": env_s,
         "steps": steps,
     }
@@ -143,6 +218,9 @@ def _measure(obs_mode: str, seconds: float, rounds: int) -> dict:
 
 def run_env_benchmark(seconds: float = 3.0, rounds: int = 7) -> dict:
     """Env steps per second in features and pixels modes, each beside its floor."""
+    seconds = check_seconds(seconds)
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1:
+        raise ValueError(f"rounds must be a positive integer, got {rounds!r}")
     out = {
         "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
         "tick_loop": "c" if c_kernel_available() and os.environ.get("DIJIT_TICK_LOOP") != "python" else "python",

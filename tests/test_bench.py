@@ -1,0 +1,94 @@
+"""`dijit bench`: bad input refused up front, exit status follows the targets, floors like the env."""
+
+import json
+import re
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import dijit_gym  # noqa: F401  (registers the ids)
+from dijit_gym import benchmark
+from dijit_gym.cli import main
+
+
+@pytest.mark.parametrize("seconds", ["0", "-1", "-0.0", "nan", "inf", "1e300", "abc"])
+def test_bench_refuses_bad_seconds_in_one_line(seconds, capsys):
+    assert main(["bench", "--seconds", seconds]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "--seconds" in err and "(0, 3600]" in err
+
+
+@pytest.mark.parametrize("value", [0, -3.0, float("nan"), float("inf"), "2", True, None])
+def test_run_env_benchmark_refuses_bad_seconds(value):
+    with pytest.raises(ValueError, match="seconds must be a number"):
+        benchmark.run_env_benchmark(seconds=value)
+
+
+def test_bench_refuses_an_unwritable_out_before_measuring(tmp_path, capsys):
+    assert main(["bench", "--seconds", "1", "--out", str(tmp_path)]) == 2  # a folder
+    assert main(["bench", "--seconds", "1", "--out", str(tmp_path / "no" / "x.json")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and "is a folder" in err[0] and "does not exist" in err[1]
+
+
+@pytest.fixture
+def impossible_pixels_target(monkeypatch):
+    """A target no machine meets, so the real measurement must miss it."""
+    monkeypatch.setitem(benchmark.TARGETS, "pixels_env_steps_per_s_min", 1e12)
+
+
+def test_bench_exits_1_when_a_target_is_missed(impossible_pixels_target, tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--seconds", "0.05", "--out", str(out)]) == 1
+    assert re.search(r"target missed: .*pixels_rate", capsys.readouterr().err)
+    result = json.loads(out.read_text())
+    assert result["pass"]["pixels_rate"] is False
+    assert result["pixels"]["floor_renderer"]["offsamples"] == 0
+
+
+def test_bench_no_fail_exits_0_when_a_target_is_missed(impossible_pixels_target, capsys):
+    assert main(["bench", "--seconds", "0.05", "--no-fail"]) == 0
+    captured = capsys.readouterr()
+    assert re.search(r"target missed: .*pixels_rate", captured.err)
+    assert json.loads(captured.out)["pass"]["pixels_rate"] is False
+
+
+def test_missed_targets_names_each_missed_target():
+    result = {"pass": {"features_overhead": True, "pixels_rate": False}}
+    assert benchmark.missed_targets(result) == ["pixels_rate"]
+    assert benchmark.missed_targets({"pass": {"a": True}}) == []
+
+
+def test_the_render_floor_has_the_envs_settings_and_draws_the_envs_picture():
+    env = gym.make("Dijit/Fixation-v0", obs_mode="pixels", build=1)
+    try:
+        env.reset(seed=0)
+        head = env.unwrapped.head
+        size = env.unwrapped.obs_image_size
+        env_renderer = head._renderers[size]
+        model = head.model
+        samples_before = model.vis.quality.offsamples
+        floor, option = benchmark.floor_renderer(model, *size)
+        try:
+            assert model.vis.quality.offsamples == samples_before  # the model is left as it was
+            mujoco.mj_camlight(model, head.data)
+            floor.update_scene(head.data, camera="left", scene_option=option)
+            floor_image = floor.render().copy()
+            floor_settings = benchmark.renderer_settings(floor._mjr_context, floor.scene, option)
+            env_image = env_renderer.render(head.data)["left"][0]
+            env_settings = benchmark.renderer_settings(env_renderer._ctx, env_renderer._scene, env_renderer._option)
+        finally:
+            floor.close()
+    finally:
+        env.close()
+    # The env draws both eyes side by side in one framebuffer; the floor one image of the same size.
+    assert env_settings.pop("framebuffer") == [2 * size[0], size[1]]
+    assert floor_settings.pop("framebuffer") == list(size)
+    assert floor_settings == env_settings
+    assert floor_settings["offsamples"] == 0 and not floor_settings["shadows"]
+    assert floor_image.shape == env_image.shape == (size[1], size[0], 3)
+    diff = np.abs(floor_image.astype(int) - env_image.astype(int))
+    assert diff.mean() < 0.05 and diff.max() <= 2
