@@ -2,12 +2,14 @@
 
 - Calibration: `calibrate()` on a realistic simulated build (both cameras, 5 deg steps, the
   default grid), wall time, beside a floor measured in the same run: capturing and detecting
-  the same views one after the other (`head.capture()` + ChArUco detection of both images),
-  with the motion to each view not timed. Targets (issue 3): at most 5 s wall, at most 1.5x the
-  floor; the paper needed under 3 minutes per camera on the real head.
+  the same views (`head.capture()` + ChArUco detection of both images) with calibrate()'s own
+  threading (captures in this thread, detection in one worker thread), with no motion between
+  views. Targets (issue 3): at most 5 s wall, at most 1.5x the floor; the paper needed under 3
+  minutes per camera on the real head.
 - Saccade: one binocular saccade computed by the homography mapping, from a start between
   calibration nodes (bilinear over four start views); target at most 1 ms (paper: 12 ms on a
-  Ryzen 7 7700X). `predict()` around it, observation in, action out, is timed too.
+  Ryzen 7 7700X). `predict()` around it, observation in, action out, is timed too. (This is
+  the timing the fast test suite no longer asserts: wall-clock checks live here.)
 
 Run: `MUJOCO_GL=egl .venv/bin/python benchmarks/bench_calibration.py [--build-seed N]`.
 """
@@ -30,30 +32,55 @@ TARGET_SACCADE_MS = 1.0
 
 
 def _floor(head, config) -> dict:
-    """Capture + detect the same views, sequentially; moving there is not timed."""
+    """Capture + detect the same views with calibrate()'s threading; moving there is not timed.
+
+    As in calibrate(), each view is captured in this thread and its detection runs in one worker
+    thread while the next view is captured. The joint state of each view is recorded on an
+    untimed sweep (the same moves as calibrate()'s), then the timed pass restores each recorded
+    state (kinematics only) and captures, so the floor has no motion to hide detection behind.
+    """
+    import concurrent.futures
+
+    import mujoco
+
     from baselines.homography.calibration import _approach_offset, detect_corners, sweep_order
     from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_LO, PAN_TILT
 
     pan_nodes, tilt_nodes = config.nodes()
     head.scene.show_board(True)
     command = MOTOR_HOME.copy()
-    capture_s = detect_s = 0.0
+    poses = []
     for i, j in sweep_order(pan_nodes.size, tilt_nodes.size):
         for cam in config.cameras:
             ip, it = PAN_TILT[cam]
             command[ip], command[it] = pan_nodes[i], tilt_nodes[j]
         head.move(np.clip(command - _approach_offset(config), MOTOR_LO, MOTOR_HI))
         head.move(command)
-        t0 = time.perf_counter()
-        images = head.capture()
-        t1 = time.perf_counter()
+        poses.append(head.data.qpos.copy())
+
+    def detect(images) -> float:
+        t = time.perf_counter()
         for cam in config.cameras:
             detect_corners(images[cam])
-        t2 = time.perf_counter()
-        capture_s += t1 - t0
-        detect_s += t2 - t1
-    head.scene.show_board(False)
-    return {"floor_s": capture_s + detect_s, "floor_capture_s": capture_s, "floor_detect_s": detect_s}
+        return time.perf_counter() - t
+
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="charuco")
+    capture_s, futures = 0.0, []
+    try:
+        start = time.perf_counter()
+        for qpos in poses:  # ends on the last view's state, where the untimed sweep left the head
+            head.data.qpos[:] = qpos
+            mujoco.mj_kinematics(head.model, head.data)
+            t = time.perf_counter()
+            images = head.capture()
+            capture_s += time.perf_counter() - t
+            futures.append(pool.submit(detect, images))
+        detect_s = sum(f.result() for f in futures)
+        floor_s = time.perf_counter() - start
+    finally:
+        pool.shutdown(wait=True)
+        head.scene.show_board(False)
+    return {"floor_s": floor_s, "floor_capture_s": capture_s, "floor_detect_s": detect_s}
 
 
 def _saccade_timing(calibration, n: int = 2000) -> dict:

@@ -1,6 +1,5 @@
-"""The homography mapping on closed-form eyes: interpolation, nearest c_k, range, speed, predict()."""
+"""The homography mapping on closed-form eyes: interpolation, nearest c_k, range, predict()."""
 
-import time
 import warnings
 
 import numpy as np
@@ -13,7 +12,7 @@ from baselines.homography.synthetic import gimbal_rotation, ideal_eyes, syntheti
 from baselines.naive import naive_angles
 from dijit_gym.camera_model import angle_from_center
 from dijit_gym.envs.actions import MotorActionMapping
-from dijit_gym.head import MOTOR_HOME, MOTOR_INDEX, PAN_TILT
+from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_INDEX, MOTOR_LO, PAN_TILT
 
 DISTORTED = dict(
     pan_gain=1.1,
@@ -171,18 +170,20 @@ def test_too_few_views_is_a_clear_error():
         SaccadeMapping(synthetic_calibration(eyes, skip=skip))
 
 
-def test_one_binocular_saccade_takes_well_under_a_millisecond():
+def test_a_binocular_saccade_from_between_nodes_is_repeatable_and_in_range():
+    # Its speed (paper: 12 ms; target 1 ms) is measured in benchmarks/bench_calibration.py.
     mapping = SaccadeMapping(synthetic_calibration(ideal_eyes()))
     targets = {"left": np.array([400.0, 190.0]), "right": np.array([250.0, 260.0])}
     start = motors(3, -2, 7, 1)  # between nodes: bilinear over four start views
-    for _ in range(20):
-        mapping.command(targets, start)
-    times = []
-    for _ in range(200):
-        t0 = time.perf_counter()
-        mapping.command(targets, start)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 1e-3  # paper: 12 ms on a Ryzen 7 7700X
+    first, _ = mapping.command(targets, start)
+    for _ in range(5):
+        again, _ = mapping.command(targets, start)
+        assert np.array_equal(again, first)
+    assert np.all((MOTOR_LO <= first) & (first <= MOTOR_HI))
+    moved = list(FIXATION_MOTORS)
+    assert np.any(first[moved] != start[moved])  # off-centre targets: both eyes saccade
+    untouched = [i for i in range(first.size) if i not in moved]
+    assert np.array_equal(first[untouched], start[untouched])
 
 
 # ---- the policy --------------------------------------------------------------------------------
