@@ -136,11 +136,22 @@ def run(build_seed: int = 0, image_size=(640, 432), repeats: int = 3) -> dict:
     config = CalibrationConfig()
     head = SimHead(build_seed, image_size=image_size)
     head.capture()  # renderer creation is a one-off, not part of either figure
-    walls, floors, cal = [], [], None
+    walls, captures, floors, cal = [], [], [], None
+    capture = head.capture
+
+    def timed_capture():  # how long calibrate()'s own captures take, beside the detection thread
+        t = time.perf_counter()
+        images = capture()
+        captures[-1] += time.perf_counter() - t
+        return images
+
     for _ in range(repeats):  # interleaved, so load on the shared machine hits both alike
+        captures.append(0.0)
+        head.capture = timed_capture
         t0 = time.perf_counter()
         cal = calibrate(head, config, progress=False)
         walls.append(time.perf_counter() - t0)
+        head.capture = capture
         floors.append(_floor(head, config))
     head.close()
     wall = float(np.median(walls))
@@ -154,6 +165,7 @@ def run(build_seed: int = 0, image_size=(640, 432), repeats: int = 3) -> dict:
         "skipped_views": len(cal.skipped),
         "calibration_s": wall,
         "calibration_s_all": walls,
+        "calibration_capture_s": float(np.median(captures)),
         **{k: float(np.median([f[k] for f in floors])) for k in floors[0]},
         # Paired per repeat (each calibration beside the floor run right after it), then the median.
         "ratio_to_floor": float(np.median([w / f["floor_s"] for w, f in zip(walls, floors, strict=True)])),
