@@ -1,0 +1,515 @@
+"""Regenerate every figure README.md and docs/agents.md quote, as JSON, with each figure's band.
+
+Sections (`--only A,B` runs some; the others keep their recorded values in the output file):
+- controller: homography and naive on builds 0, 1, 2 and the held-out builds 100-102, random
+  on build 0; the paper's 175 trials, seed 0 (deterministic on a given machine).
+- error_budget: the homography on build 0 with servo imperfections switched on one at a time.
+- bench: `dijit bench` (fair floors), with the C tick loop and with the numpy one.
+- calibration_bench: `benchmarks/bench_calibration.py` (calibration beside its floor, saccade time).
+- training_bench: `benchmarks/bench_training.py` (PPO training rate beside the env's own).
+- ppo: the features PPO agent at the demo's scale (100k saccades, build 0) for three training
+  seeds, scored on build 0 and the held-out builds: mean and spread over seeds.
+- demo: the wall time of `dijit demo` (set-up excluded) and of its parts.
+
+BANDS below states, once, the range each figure must lie in; tests/test_figures.py checks the
+recorded file against them (and, marked slow, a fresh run). Timings depend on the machine and
+its load: their bands are wide and the file records the machine.
+
+Run: `MUJOCO_GL=egl python benchmarks/figures.py [--only SECTION[,SECTION]] [--out FILE]`
+(default out: benchmarks/results/figures.json; all sections take about 15-20 minutes on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+DEFAULT_OUT = HERE / "results" / "figures.json"
+CONTROLLER_BUILDS = (0, 1, 2, 100, 101, 102)
+HELD_OUT_BUILDS = (100, 101, 102)
+PPO_SEEDS = (0, 1, 2)
+PPO_TIMESTEPS = 100_000  # the demo's budget (dijit_gym/commands/demo.py)
+EYES = ("left", "right")
+
+# name pattern -> (low, high). A "*" matches one path component. Every recorded figure whose
+# dotted path matches a pattern must lie in its band; every pattern must match a figure.
+BANDS = {
+    # Deterministic evaluations on the twin: bands of about +/-0.1 deg around the recorded run,
+    # wide enough for another platform's floating point, narrow enough to catch a twin change.
+    "controller.homography.0.*.primary_mean_deg": (1.0, 1.25),
+    "controller.homography.1.*.primary_mean_deg": (0.95, 1.2),
+    "controller.homography.2.*.primary_mean_deg": (1.0, 1.4),
+    "controller.homography.10*.*.primary_mean_deg": (0.95, 1.35),
+    "controller.homography.*.*.corrective_mean_deg": (0.4, 0.75),
+    "controller.homography.*.*.primary_frac_lt_2": (0.75, 1.0),
+    "controller.naive.*.*.primary_mean_deg": (2.5, 3.2),
+    "controller.naive.*.*.corrective_mean_deg": (0.85, 1.25),
+    "controller.random.0.*.primary_mean_deg": (14.0, 20.0),
+    "error_budget.variants.none.*": (0.2, 0.4),
+    "error_budget.variants.deadband.*": (0.35, 0.55),
+    "error_budget.variants.backlash.*": (0.65, 0.9),
+    "error_budget.variants.repeatability.*": (0.5, 0.75),
+    "error_budget.variants.all.*": (1.0, 1.25),
+    # Timings: this 2-core machine, idle to shared with other work (README, Benchmarks); the
+    # ratios move by a third from one run to the next when the other core is busy.
+    "bench.c.features.env_steps_per_s": (400, 3000),
+    "bench.c.features.overhead_ratio": (1.0, 2.2),
+    "bench.c.pixels.env_steps_per_s": (150, 1500),
+    "bench.c.pixels.overhead_ratio": (1.0, 2.5),
+    "bench.c.pixels.render_floor_ms_per_image": (0.1, 2.0),
+    "bench.python.features.overhead_ratio": (1.1, 3.0),
+    "bench.python.pixels.overhead_ratio": (1.0, 3.0),
+    "calibration_bench.calibration_s": (2.0, 12.0),
+    "calibration_bench.ratio_to_floor": (0.7, 1.6),
+    "calibration_bench.saccade_ms_median": (0.005, 1.0),
+    "training_bench.features.env_*_steps_per_s": (300, 4000),
+    "training_bench.features.train_steps_per_s": (200, 3000),
+    "training_bench.pixels.env_*_steps_per_s": (100, 1500),
+    "training_bench.pixels.train_steps_per_s": (30, 600),
+    # PPO at 100k saccades over three seeds (the spread is a seed's luck, not the machine's).
+    "ppo.build0.*.primary_mean_deg": (0.6, 0.95),
+    "ppo.build0.*.primary_sd_deg": (0.0, 0.15),
+    "ppo.build0.*.corrective_mean_deg": (0.45, 0.75),
+    "ppo.held_out.*.*.primary_mean_deg": (1.5, 5.0),
+    "ppo.train_wall_s_mean": (60, 1200),
+    "demo.total_s": (60, 1500),
+}
+
+
+# ---- sections ----------------------------------------------------------------------------------
+
+
+def _eye_figures(report: dict) -> dict:
+    out = {}
+    for cam in EYES:
+        eye = report["eyes"][cam]
+        out[cam] = {
+            "primary_mean_deg": round(eye["primary"]["mean_deg"], 6),
+            "primary_frac_lt_2": round(eye["primary"]["frac_lt_2"], 6),
+            "corrective_mean_deg": round(eye["corrective"]["mean_deg"], 6),
+        }
+    return out
+
+
+def _protocol():
+    from dijit_gym.evaluation.protocol import ProtocolConfig
+
+    return ProtocolConfig(repeat_positions=0, repeats=0, seed=0)  # the 175 trials; as `dijit evaluate`'s
+
+
+def controller(work: Path) -> dict:
+    from dijit_gym.evaluation.evaluate import evaluate
+
+    out = {"homography": {}, "naive": {}, "random": {}}
+    plan = [(p, b) for b in CONTROLLER_BUILDS for p in ("homography", "naive")] + [("random", 0)]
+    for policy, build in plan:
+        report, _ = evaluate(
+            policy, build=build, out_dir=work / f"{policy}_{build}", config=_protocol(), progress=False
+        )
+        out[policy][str(build)] = {"build_id": report["build_id"], **_eye_figures(report)}
+    out["command"] = "dijit evaluate --policy P --build-seed N  (175 trials, seed 0)"
+    return out
+
+
+def error_budget(work: Path) -> dict:
+    sys.path.insert(0, str(HERE))
+    import error_budget as budget
+
+    result = budget.main(0)
+    names = {"no servo imperfections": "none", "deadband_deg": "deadband", "backlash_deg": "backlash"}
+    names |= {"repeatability_deg": "repeatability", "+".join(budget.SOURCES): "all"}
+    variants = {
+        names[k]: {cam: round(v[cam]["primary_mean_deg"], 6) for cam in EYES} for k, v in result["variants"].items()
+    }
+    return {"build_seed": 0, "variants": variants, "command": "python benchmarks/error_budget.py 0"}
+
+
+def _run_json(cmd: list[str], env: dict | None = None, out_file: Path | None = None) -> dict:
+    run = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **(env or {})}, cwd=ROOT)
+    if run.returncode != 0 and (out_file is None or not out_file.exists()):
+        raise RuntimeError(f"{' '.join(cmd)} failed: {run.stderr.strip().splitlines()[-1:]}")
+    return json.loads(out_file.read_text() if out_file is not None else run.stdout)
+
+
+def bench(work: Path, seconds: float = 4.0) -> dict:
+    out = {}
+    for loop, env in (("c", {}), ("python", {"DIJIT_TICK_LOOP": "python"})):
+        file = work / f"bench_{loop}.json"
+        cmd = [sys.executable, "-m", "dijit_gym.cli", "bench", "--seconds", str(seconds), "--no-fail"]
+        result = _run_json([*cmd, "--out", str(file)], env, file)
+        out[loop] = {
+            mode: {
+                "env_steps_per_s": round(result[mode]["env_steps_per_s"], 1),
+                "floor_steps_per_s": round(result[mode]["floor_steps_per_s"], 1),
+                "overhead_ratio": round(result[mode]["overhead_ratio"], 3),
+                "overhead_ratio_rounds": result[mode]["overhead_ratio_rounds"],
+                "ticks_per_step": round(result[mode]["ticks_per_step"], 2),
+                "frames_per_step": round(result[mode]["frames_per_step"], 2),
+                **(
+                    {"render_floor_ms_per_image": round(result[mode]["render_floor_ms_per_image"], 3)}
+                    if mode == "pixels"
+                    else {}
+                ),
+            }
+            for mode in ("features", "pixels")
+        }
+        out[loop]["pass"] = result["pass"]
+        out[loop]["floor_renderer"] = result["pixels"].get("floor_renderer")
+    out["targets"] = result["targets"]
+    out["command"] = f"dijit bench --seconds {seconds:g}  (DIJIT_TICK_LOOP=python for the numpy tick loop)"
+    return out
+
+
+def calibration_bench(work: Path) -> dict:
+    result = _run_json([sys.executable, str(HERE / "bench_calibration.py")])
+    keep = ("calibration_s", "calibration_capture_s", "floor_s", "floor_capture_s", "floor_detect_s", "ratio_to_floor")
+    out = {k: round(result[k], 3) for k in keep}
+    out |= {k: round(result[k], 4) for k in ("saccade_ms_median", "predict_ms_median")}
+    out |= {"views_per_camera": result["views_per_camera"], "targets": result["targets"], "pass": result["pass"]}
+    out["command"] = "python benchmarks/bench_calibration.py"
+    return out
+
+
+def training_bench(work: Path) -> dict:
+    result = _run_json([sys.executable, str(HERE / "bench_training.py")])
+    out = {
+        agent: {
+            "env_random_actions_steps_per_s": result[agent]["env_random_actions"]["steps_per_s"],
+            "env_small_actions_steps_per_s": result[agent]["env_small_actions"]["steps_per_s"],
+            "train_steps_per_s": result[agent]["train"]["steps_per_s"],
+        }
+        for agent in ("features", "pixels")
+    }
+    out["command"] = "python benchmarks/bench_training.py"
+    return out
+
+
+def ppo(work: Path) -> dict:
+    import dataclasses
+
+    import agents
+    from agents.compare import compare
+
+    per_seed = {}
+    for seed in PPO_SEEDS:
+        run_dir = work / f"ppo_features_seed{seed}"
+        # No in-training evaluation: the figures are the harness's scores of the final model, and
+        # evaluating does not change what is learned (it only reads the VecNormalize statistics).
+        config = dataclasses.replace(
+            agents.preset("features"),
+            build_seeds=(0,),
+            total_timesteps=PPO_TIMESTEPS,
+            seed=seed,
+            eval_freq=0,
+            checkpoint_freq=0,
+        )
+        summary = agents.train(config, run_dir, progress_bar=False, tensorboard=False)
+        rows = compare([run_dir], [0, *HELD_OUT_BUILDS], work / f"compare_seed{seed}", baselines=())
+        per_seed[str(seed)] = {
+            "train_wall_s": summary["train_wall_s"],
+            "steps_per_s": summary["steps_per_s"],
+            **{
+                str(r["build"]): {
+                    cam: {s: round(r[f"{cam}_{s}_deg"], 6) for s in ("primary", "corrective")} for cam in EYES
+                }
+                for r in rows
+            },
+        }
+
+    def spread(values: list[float]) -> dict:
+        return {"mean": round(statistics.fmean(values), 6), "sd": round(statistics.stdev(values), 6)}
+
+    seeds = list(per_seed.values())
+    build0 = {}
+    for cam in EYES:
+        primary = spread([s["0"][cam]["primary"] for s in seeds])
+        corrective = spread([s["0"][cam]["corrective"] for s in seeds])
+        build0[cam] = {
+            "primary_mean_deg": primary["mean"],
+            "primary_sd_deg": primary["sd"],
+            "primary_min_deg": min(s["0"][cam]["primary"] for s in seeds),
+            "primary_max_deg": max(s["0"][cam]["primary"] for s in seeds),
+            "corrective_mean_deg": corrective["mean"],
+            "corrective_sd_deg": corrective["sd"],
+        }
+    held_out = {
+        str(b): {cam: {"primary_mean_deg": spread([s[str(b)][cam]["primary"] for s in seeds])["mean"]} for cam in EYES}
+        for b in HELD_OUT_BUILDS
+    }
+    return {
+        "timesteps": PPO_TIMESTEPS,
+        "seeds": list(PPO_SEEDS),
+        "build0": build0,
+        "held_out": held_out,
+        "train_wall_s_mean": round(statistics.fmean(s["train_wall_s"] for s in seeds), 1),
+        "per_seed": per_seed,
+        "command": "dijit train --agent features --timesteps 100000 --set seed=S --set eval_freq=0 "
+        "--out runs/s_S, then dijit evaluate --policy ppo:runs/s_S --build-seed N  (S = 0, 1, 2)",
+    }
+
+
+def demo(work: Path) -> dict:
+    t0 = time.perf_counter()
+    run = subprocess.run(
+        [sys.executable, "-m", "dijit_gym.cli", "demo", "--out", str(work / "demo")],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "DIJIT_GYM_CACHE": str(work / "cache")},  # calibrate afresh, as a new clone does
+    )
+    total = time.perf_counter() - t0
+    if run.returncode != 0:
+        raise RuntimeError(f"dijit demo failed: {run.stderr.strip().splitlines()[-1:]}")
+    config = json.loads((work / "demo" / "ppo_features" / "config.json").read_text())
+    train_s = config["summary"]["train_wall_s"]
+    return {
+        "total_s": round(total, 1),
+        "ppo_train_s": train_s,
+        "rest_s": round(total - train_s, 1),
+        "command": "time dijit demo  (after set-up: make install)",
+    }
+
+
+SECTIONS = {
+    "controller": controller,
+    "error_budget": error_budget,
+    "bench": bench,
+    "calibration_bench": calibration_bench,
+    "training_bench": training_bench,
+    "ppo": ppo,
+    "demo": demo,
+}
+
+
+# ---- bands -------------------------------------------------------------------------------------
+
+
+def flatten(tree, prefix: str = "") -> dict[str, float]:
+    """{dotted.path: number} for every number in the nested dicts (lists and strings skipped)."""
+    out = {}
+    if isinstance(tree, dict):
+        for k, v in tree.items():
+            out |= flatten(v, f"{prefix}{k}.")
+    elif isinstance(tree, (int, float)) and not isinstance(tree, bool):
+        out[prefix[:-1]] = float(tree)
+    return out
+
+
+def _matches(pattern: str, path: str) -> bool:
+    from fnmatch import fnmatchcase
+
+    parts, pats = path.split("."), pattern.split(".")
+    return len(parts) == len(pats) and all(fnmatchcase(p, q) for p, q in zip(parts, pats, strict=True))
+
+
+def check_bands(figures: dict, sections=None) -> list[str]:
+    """Problems: figures outside their band, and bands of the given sections that match nothing."""
+    flat = flatten({k: v for k, v in figures.items() if sections is None or k in sections})
+    problems = []
+    for pattern, (lo, hi) in BANDS.items():
+        if sections is not None and pattern.split(".")[0] not in sections:
+            continue
+        hits = {p: v for p, v in flat.items() if _matches(pattern, p)}
+        if not hits:
+            problems.append(f"{pattern}: no such figure")
+        for path, value in hits.items():
+            if not (math.isfinite(value) and lo <= value <= hi):
+                problems.append(f"{path} = {value:g}, outside its band [{lo:g}, {hi:g}] ({pattern})")
+    return problems
+
+
+# ---- what the README quotes --------------------------------------------------------------------
+
+
+def _pair(eyes: dict, key: str | None = None) -> str:
+    """'L / R' to two decimals, from {eye: value} or {eye: {key: value}}."""
+    return " / ".join(f"{(eyes[cam] if key is None else eyes[cam][key]):.2f}" for cam in EYES)
+
+
+def _pct(eyes: dict, key: str) -> str:
+    return " / ".join(f"{100 * eyes[cam][key]:.0f}" for cam in EYES)
+
+
+def _verdict(section: dict, key: str) -> str:
+    return "met" if section["pass"][key] else "missed"
+
+
+def controller_table(f: dict) -> str:
+    rows = [
+        "| build | homography mean | homography < 2 deg | after corrective | naive mean | naive after corrective |",
+        "|---|---|---|---|---|---|",
+    ]
+    for build in CONTROLLER_BUILDS:
+        h, n = f["homography"][str(build)], f["naive"][str(build)]
+        label = f"{build} (unseen by PPO)" if build in HELD_OUT_BUILDS else str(build)
+        rows.append(
+            f"| {label} | {_pair(h, 'primary_mean_deg')} deg | {_pct(h, 'primary_frac_lt_2')} % "
+            f"| {_pair(h, 'corrective_mean_deg')} deg | {_pair(n, 'primary_mean_deg')} deg "
+            f"| {_pair(n, 'corrective_mean_deg')} deg |"
+        )
+    return "\n".join(rows)
+
+
+def ppo_table(f: dict, controller: dict) -> str:
+    b0, rnd = f["build0"], controller["random"]["0"]
+    primary = " / ".join(f"{b0[c]['primary_mean_deg']:.2f} (sd {b0[c]['primary_sd_deg']:.2f})" for c in EYES)
+    held = ", ".join(_pair(f["held_out"][str(b)], "primary_mean_deg").replace(" ", "") for b in HELD_OUT_BUILDS)
+    return "\n".join(
+        [
+            "| policy | build 0 primary | build 0 after corrective | unseen builds 100 / 101 / 102 primary |",
+            "|---|---|---|---|",
+            f"| PPO features, trained on build 0, {f['timesteps'] // 1000}k saccades, mean (sd) over "
+            f"{len(f['seeds'])} seeds | {primary} | {_pair(b0, 'corrective_mean_deg')} | {held} |",
+            f"| random actions | {_pair(rnd, 'primary_mean_deg')} | {_pair(rnd, 'corrective_mean_deg')} | |",
+        ]
+    )
+
+
+def bench_table(f: dict) -> str:
+    t = f["targets"]
+    goals = {
+        "features": (f"at most {t['features_overhead_ratio_max']:g}x", "features_overhead"),
+        "pixels": (f"at least {t['pixels_env_steps_per_s_min']:g} steps/s", "pixels_rate"),
+    }
+    rows = ["| mode | env steps/s | floor steps/s | env time / floor | target |", "|---|---|---|---|---|"]
+    for loop, suffix in (("c", ""), ("python", ", numpy tick loop")):
+        for mode in ("features", "pixels"):
+            r = f[loop][mode]
+            goal, key = goals[mode]
+            verdict = f"{goal}: {'met' if f[loop]['pass'][key] else 'missed'}" if loop == "c" else ""
+            name = "pixels (84x84, both eyes)" if mode == "pixels" else mode
+            rows.append(
+                f"| {name}{suffix} | {r['env_steps_per_s']:.0f} | {r['floor_steps_per_s']:.0f} "
+                f"| {r['overhead_ratio']:.2f}x | {verdict} |"
+            )
+    return "\n".join(rows)
+
+
+def quotes(figures: dict) -> dict[str, tuple[str, str]]:
+    """Each text the docs quote from the recorded figures: {name: (file, text)}; the file contains it."""
+    v = figures["error_budget"]["variants"]
+    cal, bench, demo_f, ppo_f = figures["calibration_bench"], figures["bench"], figures["demo"], figures["ppo"]
+    train = figures["training_bench"]
+    readme = {
+        "controller table": controller_table(figures["controller"]),
+        "ppo table": ppo_table(ppo_f, figures["controller"]),
+        "bench table": bench_table(bench),
+        "error budget": (
+            f"none {_pair(v['none'])} deg (1 deg motor steps, PWM quantisation, parallax, interpolation), "
+            f"deadband alone {_pair(v['deadband'])}, backlash alone {_pair(v['backlash'])}, potentiometer "
+            f"repeatability alone {_pair(v['repeatability'])}, all three {_pair(v['all'])}"
+        ),
+        "render floor": f"{bench['c']['pixels']['render_floor_ms_per_image']:.2f} ms per 84x84 image",
+        "steps": (
+            f"{bench['c']['features']['ticks_per_step']:.1f} ticks of 60 Hz on average, homing moves included);\n"
+            f"a pixels step needs {bench['c']['pixels']['frames_per_step']:.1f} frames on average"
+        ),
+        "calibration bench": (
+            f"takes {cal['calibration_s']:.1f} s, {cal['ratio_to_floor']:.2f}x its floor ({cal['floor_s']:.1f} s; "
+            f"targets: {cal['targets']['calibration_s']:g} s {_verdict(cal, 'calibration_s')}, "
+            f"{cal['targets']['ratio_to_floor']:g}x {_verdict(cal, 'ratio_to_floor')})"
+        ),
+        "saccade time": f"{cal['saccade_ms_median']:.2f} ms median (target 1 ms: {_verdict(cal, 'saccade_ms')}",
+        "ppo training time": f"{ppo_f['train_wall_s_mean']:.0f} s of training per seed",
+        "demo time": (
+            f"{demo_f['total_s'] / 60:.1f} minutes here, {demo_f['ppo_train_s'] / 60:.1f} of them PPO training"
+        ),
+    }
+    seeds = "; ".join(
+        f"seed {seed}: {_pair(r['0'], 'primary')} ({_pair(r['0'], 'corrective')})"
+        for seed, r in ppo_f["per_seed"].items()
+    )
+    rows = [
+        f"| {agent} ({n} envs) | {train[agent]['env_random_actions_steps_per_s']:.0f} steps/s "
+        f"| {train[agent]['env_small_actions_steps_per_s']:.0f} | {train[agent]['train_steps_per_s']:.0f} steps/s | | |"
+        for agent, n in (("features", 16), ("pixels", 8))
+    ]
+    agents_md = {"ppo seeds": seeds, "training bench": "\n".join(rows)}
+    return {name: ("README.md", text) for name, text in readme.items()} | {
+        name: ("docs/agents.md", text) for name, text in agents_md.items()
+    }
+
+
+# ---- main --------------------------------------------------------------------------------------
+
+
+def _machine() -> dict:
+    import mujoco
+
+    try:
+        load = [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        load = None
+    return {
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "mujoco": mujoco.__version__,
+        "load_average_at_start": load,
+    }
+
+
+def parse_sections(text: str | None) -> list[str]:
+    if text is None:
+        return list(SECTIONS)
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    unknown = [s for s in names if s not in SECTIONS]
+    if unknown or not names:
+        raise ValueError(f"--only takes sections among {', '.join(SECTIONS)}, got {text!r}")
+    return names
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", default=None, help=f"comma-separated sections among: {', '.join(SECTIONS)}")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"JSON file (default: {DEFAULT_OUT})")
+    parser.add_argument("--work", type=Path, default=None, help="keep run folders here (default: a temporary one)")
+    parser.add_argument("--markdown", action="store_true", help="print what the README quotes from --out; run nothing")
+    args = parser.parse_args(argv)
+    if args.markdown:
+        for name, (file, text) in quotes(json.loads(args.out.read_text())).items():
+            print(f"<!-- {file}: {name} -->\n{text}\n")
+        return 0
+    try:
+        sections = parse_sections(args.only)
+    except ValueError as e:
+        print(f"figures.py: {e}", file=sys.stderr)
+        return 2
+    figures = json.loads(args.out.read_text()) if args.out.exists() else {}
+    with tempfile.TemporaryDirectory() as tmp:
+        work = args.work or Path(tmp)
+        work.mkdir(parents=True, exist_ok=True)
+        for name in sections:
+            t0 = time.perf_counter()
+            machine = _machine()
+            (work / name).mkdir(parents=True, exist_ok=True)
+            result = SECTIONS[name](work / name)
+            result["section_wall_s"] = round(time.perf_counter() - t0, 1)
+            result["machine"] = machine
+            result["measured_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+            figures[name] = result
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            tmp_file = args.out.with_suffix(".tmp")
+            tmp_file.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n")
+            tmp_file.replace(args.out)  # each section saved as soon as it is done
+            print(f"{name}: {result['section_wall_s']} s", file=sys.stderr)
+    problems = check_bands(figures, sections)
+    for p in problems:
+        print(f"out of band: {p}", file=sys.stderr)
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

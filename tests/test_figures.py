@@ -1,0 +1,73 @@
+"""The figures the README quotes: recorded in benchmarks/results/figures.json, each in its band.
+
+Fast: the recorded file covers every band, every figure lies in its band, and README.md and
+docs/agents.md contain each quoted text as the recorded figures give it. Slow: each section run afresh.
+"""
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("figures", ROOT / "benchmarks" / "figures.py")
+figures = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(figures)
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    return json.loads(figures.DEFAULT_OUT.read_text())
+
+
+def test_every_section_is_recorded_and_every_figure_lies_in_its_band(recorded):
+    assert set(recorded) == set(figures.SECTIONS)
+    assert figures.check_bands(recorded) == []
+
+
+def test_the_docs_quote_the_recorded_figures(recorded):
+    docs = {}
+    missing = []
+    for name, (file, text) in figures.quotes(recorded).items():
+        docs.setdefault(file, (ROOT / file).read_text())
+        if text not in docs[file]:
+            missing.append(f"{file}: {name}")
+    assert missing == [], f"not quoted as recorded: {missing} (python benchmarks/figures.py --markdown)"
+
+
+def test_ppo_figures_come_from_at_least_three_seeds(recorded):
+    ppo = recorded["ppo"]
+    assert len(ppo["seeds"]) >= 3 and len(ppo["per_seed"]) == len(ppo["seeds"])
+    left = [s["0"]["left"]["primary"] for s in ppo["per_seed"].values()]
+    assert ppo["build0"]["left"]["primary_mean_deg"] == pytest.approx(sum(left) / len(left), abs=1e-3)
+
+
+def test_a_figure_outside_its_band_is_reported():
+    broken = {"controller": {"naive": {"0": {"left": {"primary_mean_deg": 9.0}}}}}
+    problems = figures.check_bands(broken, ["controller"])
+    assert any("controller.naive.0.left.primary_mean_deg = 9" in p for p in problems)
+    assert any("no such figure" in p for p in problems)  # the homography's bands match nothing here
+
+
+def test_unknown_sections_are_refused():
+    with pytest.raises(ValueError, match="--only takes sections among"):
+        figures.parse_sections("controller,bogus")
+    assert figures.parse_sections("bench, ppo") == ["bench", "ppo"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)
+@pytest.mark.parametrize("section", list(figures.SECTIONS))
+def test_a_fresh_run_of_each_section_lies_in_its_bands(section, tmp_path):
+    out = tmp_path / "figures.json"
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "figures.py"), "--only", section, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert figures.check_bands(json.loads(out.read_text()), [section]) == []
