@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 TORCH_SPEC ?= torch==2.13.0
 export MUJOCO_GL ?= egl
 
-.PHONY: install test demo bench lint format clean
+.PHONY: install test demo bench figures lint format clean
 
 $(VENV)/.installed: pyproject.toml setup.py dijit_gym/sim/_tick_loop.c
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,6 +25,10 @@ demo: install
 
 bench: install
 	$(PY) benchmarks/run_all.py
+
+# Every figure README.md and docs/agents.md quote, regenerated into benchmarks/results/figures.json
+figures: install
+	$(PY) benchmarks/figures.py
 
 lint: install
 	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check .

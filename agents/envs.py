@@ -108,7 +108,7 @@ def make_eval_env(config: AgentConfig, build=None, *, seed: int | None = None, c
 
     def thunk():
         env = make_env(config, build, env_kwargs={"corrective": corrective})
-        return ProtocolResets(env, plan, seed=seed, bins_deg=protocol.bins_deg)
+        return ProtocolResets(env, plan, seed=seed, config=protocol)
 
     venv = DummyVecEnv([thunk])
     venv.seed(seed)

@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dijit_gym.camera_model import CameraIntrinsics
+from dijit_gym.evaluation.protocol import ProtocolConfig, place_target
 from dijit_gym.head import MOTOR_HI, MOTOR_LO
 
 # Scaled offsets reach +/-1 at the horizontal image edge (half the ~40 deg field of view).
@@ -99,17 +100,17 @@ class ProtocolResets(gym.Wrapper):
     """Resets follow a trial plan of the paper's protocol (`plan_trials`), cycling through it.
 
     Each reset places the planned target from the planned start (home or the previous fixation);
-    a target the env cannot place from there is retried in other directions, then at other
-    amplitudes of its bin, then from home, as the evaluation harness does. Used by the evaluation
-    during training.
+    a target the env cannot place from there is placed as the evaluation harness places it
+    (`place_target`: other directions, then other depths and amplitudes of its bin, then from
+    home). Used by the evaluation during training.
     """
 
-    def __init__(self, env: gym.Env, plan: list[dict], seed: int = 0, retries: int = 30, bins_deg=None):
+    def __init__(self, env: gym.Env, plan: list[dict], seed: int = 0, config=None):
         super().__init__(env)
         if not plan:
             raise ValueError("ProtocolResets needs a non-empty trial plan")
-        self.plan, self.retries = list(plan), int(retries)
-        self.bins_deg = None if bins_deg is None else tuple(tuple(b) for b in bins_deg)
+        self.plan = list(plan)
+        self.config = config or ProtocolConfig()
         self._next = 0
         self._rng = np.random.default_rng([seed, 31])
         self._seeded = False
@@ -120,18 +121,9 @@ class ProtocolResets(gym.Wrapper):
             self._seeded = True
         spec = self.plan[self._next % len(self.plan)]
         self._next += 1
-        start = spec["start"]
         target = {key: spec[key] for key in ("amplitude_deg", "direction_deg", "depth_m")}
-        for attempt in range(self.retries + 1):
-            try:
-                return self.env.reset(options={"start": start, "target": target})
-            except ValueError:  # not in view of both cameras from this start
-                target["direction_deg"] = float(self._rng.uniform(0.0, 360.0))
-                if self.bins_deg is not None and "bin" in spec and attempt >= self.retries // 2:
-                    target["amplitude_deg"] = float(self._rng.uniform(*self.bins_deg[spec["bin"]]))
-                if attempt >= self.retries - 2:
-                    start = "home"  # last resort: this start leaves no room for such a target
-        raise RuntimeError(f"could not place the planned target {spec} in {self.retries + 1} tries")
+        obs, info, _used = place_target(self.env, spec["start"], target, self._rng, self.config, spec.get("bin"))
+        return obs, info
 
     def restart(self) -> None:
         """Back to the first trial of the plan (each evaluation scores the same trials)."""

@@ -267,3 +267,15 @@ def test_eval_env_gets_the_training_statistics(agent):
     assert a.obs_rms["motors"].count > 1
     train_env.close()
     eval_env.close()
+
+
+def test_protocol_resets_place_a_target_its_planned_depth_cannot_hold():
+    """Training's evaluation places targets as the harness does: where no direction fits the
+    planned depth (0.2 m, 19.5 deg), another depth of the protocol's range is drawn instead of
+    failing minutes into training."""
+    from agents.wrappers import ProtocolResets
+
+    plan = [{"start": "home", "amplitude_deg": 19.5, "direction_deg": 90.0, "depth_m": 0.2, "bin": 2}]
+    env = ProtocolResets(_env(), plan)
+    _, info = env.reset()
+    assert max(info["amplitude_deg"].values()) > 12.0  # still a target of the planned (top) bin

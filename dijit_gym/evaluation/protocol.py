@@ -120,8 +120,8 @@ class _Timer:
         self.ms: list[float] = []
 
 
-def _reset(env, start: str, target: dict, rng: np.random.Generator, config: ProtocolConfig, bin_index=None):
-    """Reset with this target; returns (obs, info, target used).
+def place_target(env, start: str, target: dict, rng: np.random.Generator, config: ProtocolConfig, bin_index=None):
+    """Reset with this target; returns (obs, info, target used). Also used by training's evaluation.
 
     With a bin, the target must land in that amplitude bin for both eyes (the paper's shares are
     per camera; the env places targets by their angle from the cyclopean gaze, which parallax
@@ -210,7 +210,7 @@ def run_trials(env, policy, config: ProtocolConfig | None = None, *, progress: b
     env.reset(seed=config.seed)
     for spec in tqdm(plan_trials(config), desc="trials", unit="trial", disable=not progress):
         target = {key: spec[key] for key in ("amplitude_deg", "direction_deg", "depth_m")}
-        obs, info, used = _reset(env, spec["start"], target, rng, config, spec["bin"])
+        obs, info, used = place_target(env, spec["start"], target, rng, config, spec["bin"])
         infos, _ = _episode(env, policy, obs, timer, config.max_steps)
         primary, final = infos[0], infos[-1]
         rec = {
@@ -263,7 +263,7 @@ def run_repeatability(
         for p, spec in enumerate(plan_repeatability(config)):
             target = spec
             for r in range(config.repeats):
-                obs, _info, target = _reset(env, "home", target, rng, config)
+                obs, _info, target = place_target(env, "home", target, rng, config)
                 home_px = _target_pixels(env, obs)
                 infos, observations = _episode(env, policy, obs, timer, 1)
                 landing_px = _target_pixels(env, observations[0])
