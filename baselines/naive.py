@@ -36,10 +36,14 @@ def gimbal_angles(direction: np.ndarray) -> tuple[float, float]:
 
 
 def naive_angles(intrinsics: CameraIntrinsics, target_px, pan_deg: float, tilt_deg: float) -> tuple[float, float]:
-    """Real-valued pan and tilt that centre the target pixel under the precise-robot assumption."""
+    """Real-valued pan and tilt that centre the target pixel under the precise-robot assumption
+    (principal point at the image centre; a distorting lens is undone about it)."""
     centre = intrinsics.center
     u, v = np.asarray(target_px, dtype=np.float64)
-    ray = np.array([(u - centre[0]) / intrinsics.fx, (v - centre[1]) / intrinsics.fy, 1.0])
+    if intrinsics.is_distorted:
+        ray = np.append(intrinsics.centred().normalized((u, v)), 1.0)
+    else:
+        ray = np.array([(u - centre[0]) / intrinsics.fx, (v - centre[1]) / intrinsics.fy, 1.0])
     return gimbal_angles(gimbal_direction(pan_deg, tilt_deg, ray))
 
 

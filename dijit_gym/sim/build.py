@@ -19,6 +19,7 @@ import json
 
 import numpy as np
 
+from dijit_gym.camera_model import NO_DISTORTION, check_distortion
 from dijit_gym.head import CAMERAS, MOTORS, N_MOTORS
 from dijit_gym.sim.linkage import EyeLinkage, FourBar, NeckLinkage
 from dijit_gym.sim.servo import SERVOS
@@ -58,6 +59,24 @@ SERVO_REPEATABILITY_DEG = 0.35
 REPEATABILITY_SPREAD = 0.25
 DEADBAND_SPREAD = 0.1  # unit-to-unit, fraction of the datasheet deadband
 BACKLASH_SPREAD = 0.25
+# Lens distortion (OpenCV's k1, k2, p1, p2, k3): supported by `EyeBuild.distortion`, zero in every
+# build today; the next twin version draws it per build. Intended ranges, estimates (no datasheet
+# figure at hand for the Varioptic C-S-25H0-096 9.6 mm liquid-lens module on the 1/1.8" IMX178):
+# a fixed 9-10 mm lens on that sensor covers a ~42 x 29 deg field (half-diagonal 25 deg, r = 0.47
+# in normalised coordinates), where such M12/C-mount lenses show 1-4 % barrel distortion at the
+# corner; 1-4 % at r = 0.47 is k1 of -0.05 to -0.18 alone, k2 taking part of it back, so |k1| of a
+# few hundredths to a tenth (barrel or, with the liquid lens's optical power, slight pincushion);
+# decentring of the liquid cell and the lens in its mount gives tangential terms of about 1e-3.
+DISTORTION_RANGE = {"k1": (-0.12, 0.04), "k2": (-0.02, 0.05), "p1": (-0.002, 0.002), "p2": (-0.002, 0.002)}
+# The strongest lenses of that range (every corner of the range, k3 = 0): what the rendering margin
+# is checked against (tests/test_lens.py).
+STRONGEST_DISTORTIONS = tuple(
+    (k1, k2, p1, p2, 0.0)
+    for k1 in DISTORTION_RANGE["k1"]
+    for k2 in DISTORTION_RANGE["k2"]
+    for p1 in DISTORTION_RANGE["p1"]
+    for p2 in DISTORTION_RANGE["p2"]
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +88,10 @@ class EyeBuild:
     camera_mount_euler_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)  # camera in its frame
     optical_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # optical centre from gimbal
     principal_offset_sensor_px: tuple[float, float] = (0.0, 0.0)  # +x right, +y down
+    distortion: tuple[float, float, float, float, float] = NO_DISTORTION  # OpenCV's k1, k2, p1, p2, k3
+
+    def __post_init__(self):
+        object.__setattr__(self, "distortion", check_distortion(self.distortion))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,8 +117,15 @@ class BuildParams:
 
     @functools.cached_property
     def build_id(self) -> str:
-        """Stable identifier of this unit: its name and a digest of every parameter."""
-        canonical = json.dumps(_plain(dataclasses.asdict(self)), sort_keys=True)
+        """Stable identifier of this unit: its name and a digest of every parameter.
+
+        A lens without distortion is left out of the digest, so builds made before lenses could
+        distort keep their ids (and their calibration files stay theirs)."""
+        params = dataclasses.asdict(self)
+        for eye in params["eyes"].values():
+            if tuple(eye["distortion"]) == NO_DISTORTION:
+                del eye["distortion"]
+        canonical = json.dumps(_plain(params), sort_keys=True)
         digest = hashlib.sha256(canonical.encode()).hexdigest()[:10]
         return f"{self.name}-{digest}"
 

@@ -20,6 +20,10 @@ than it saves (84x84 pairs: about 1.4x slower on 2 cores; 640x432: about 10 % fa
 process's first renderer draws small frames it asks Mesa to draw in the calling thread
 (LP_NUM_THREADS=0), unless LP_NUM_THREADS is already set. Mesa reads the variable once, at the
 first GL context; other drivers ignore it.
+
+With a `margin`, each eye's frame grows by that many pixels on every side and its frustum with
+it, at the same pixel scale and principal point: the pinhole frame a distorting lens samples
+(`dijit_gym/sim/lens.py`). Without one, nothing changes.
 """
 
 from __future__ import annotations
@@ -74,15 +78,29 @@ def _texture_names(model: mujoco.MjModel) -> set[str]:
 
 
 class BinocularRenderer:
-    """Renders two named cameras of `model` at (width, height) each, in one GL context."""
+    """Renders two named cameras of `model` at (width, height) each, in one GL context; with
+    `margin` (x, y pixels), at (width + 2 x, height + 2 y), the same cameras over a wider field."""
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int, cameras: tuple[str, str]):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        width: int,
+        height: int,
+        cameras: tuple[str, str],
+        margin: tuple[int, int] = (0, 0),
+    ):
         from mujoco import gl_context
 
         if len(cameras) != 2:
             raise ValueError(f"BinocularRenderer renders exactly two cameras, got {cameras!r}")
+        mx, my = (int(m) for m in margin)
+        if mx < 0 or my < 0:
+            raise ValueError(f"margin must be two non-negative pixel counts, got {margin!r}")
         self._model = model
-        self.width, self.height = int(width), int(height)
+        self.margin = (mx, my)
+        # The frustum grows by these fractions of its span on each side (the pixel scale stays).
+        self._grow = (mx / int(width), my / int(height))
+        self.width, self.height = int(width) + 2 * mx, int(height) + 2 * my
         self.cameras = tuple(cameras)
         saved_samples = model.vis.quality.offsamples
         saved_size = (model.vis.global_.offwidth, model.vis.global_.offheight)
@@ -129,6 +147,8 @@ class BinocularRenderer:
         for gl_camera, eye in zip(scene.camera, eyes):
             for field in _GL_CAMERA_FIELDS:
                 setattr(gl_camera, field, getattr(eye, field))
+            if self.margin != (0, 0):
+                _widen(gl_camera, *self._grow)
         scene.stereo = mujoco.mjtStereo.mjSTEREO_SIDEBYSIDE
         mujoco.mjr_render(self._full, scene, self._ctx)
         mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._full, self._ctx)
@@ -157,3 +177,12 @@ class BinocularRenderer:
             self._ctx.free()
             self._ctx = None
             self._gl.free()
+
+
+def _widen(gl_camera: mujoco.MjvGLCamera, grow_x: float, grow_y: float) -> None:
+    """Extend a GL camera's frustum by these fractions of its width and height on each side
+    (horizontal centre kept; left and right follow from the viewport's aspect in mjr_render)."""
+    span = gl_camera.frustum_top - gl_camera.frustum_bottom
+    gl_camera.frustum_bottom -= grow_y * span
+    gl_camera.frustum_top += grow_y * span
+    gl_camera.frustum_width *= 1 + 2 * grow_x

@@ -12,7 +12,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from dijit_gym.camera_model import SENSOR_PIXELS, CameraIntrinsics
+from dijit_gym.camera_model import SENSOR_PIXELS, CameraIntrinsics, distort
 from dijit_gym.head import (
     CAMERAS,
     MOTOR_HOME,
@@ -29,6 +29,7 @@ from dijit_gym.head import (
 )
 from dijit_gym.sim.build import BuildParams, make_build
 from dijit_gym.sim.imu import ImuModel
+from dijit_gym.sim.lens import LensMaps
 from dijit_gym.sim.linkage import HeadLinkage
 from dijit_gym.sim.model import ModelIndex, load_model
 from dijit_gym.sim.optics import SensorModel
@@ -131,10 +132,13 @@ class SimHead(Head):
         self._defocus = defocus
         self._renderers: dict[tuple[int, int], BinocularRenderer] = {}
         self._sensors: dict[tuple[int, int], SensorModel] = {}
+        self._lenses: dict[tuple[int, int], LensMaps] = {}
         self._optics = {cam: OpticalSettings() for cam in CAMERAS}
         self._closed = False
         self._poses = None
         self._intrinsics = {cam: self._build_intrinsics(cam, self._size) for cam in CAMERAS}
+        # Per camera, the lens's distortion coefficients, or None for a pinhole (the fast path).
+        self._distortion = {cam: k.distortion if k.is_distorted else None for cam, k in self._intrinsics.items()}
         self.reset(seed)
 
     # ---- lifecycle ------------------------------------------------------------------------
@@ -257,6 +261,9 @@ class SimHead(Head):
         want_depth = self._defocus is True or (self._defocus == "auto" and size[0] >= DEFOCUS_MIN_WIDTH)
         mujoco.mj_camlight(self.model, self.data)
         frames = self._renderer(size).render(self.data, depth=want_depth)
+        lens = self._lens(size)
+        if not lens.identity:  # a distorting lens: the wider pinhole frames through its remap
+            frames = {cam: lens.apply(cam, rgb, depth) for cam, (rgb, depth) in frames.items()}
         return {cam: sensor.apply(rgb, depth, self._optics[cam], self.rng) for cam, (rgb, depth) in frames.items()}
 
     def set_optics(self, camera: str, settings: OpticalSettings) -> None:
@@ -291,7 +298,8 @@ class SimHead(Head):
 
     # ---- simulation-only ground truth -----------------------------------------------------
     def true_intrinsics(self, camera: str, size: tuple[int, int] | None = None) -> CameraIntrinsics:
-        """The build's real intrinsics (its principal point is not at the image centre)."""
+        """The build's real intrinsics (its principal point is not at the image centre, its lens
+        may distort)."""
         if size is None or tuple(size) == self._size:
             return self._intrinsics[check_camera(camera)]
         return self._build_intrinsics(check_camera(camera), size)
@@ -300,7 +308,12 @@ class SimHead(Head):
         width, height = size
         dx, dy = self.build.eyes[camera].principal_offset_sensor_px
         scale = width / SENSOR_PIXELS[0], height / SENSOR_PIXELS[1]
-        return CameraIntrinsics.from_sensor(width, height, principal_offset_px=(dx * scale[0], dy * scale[1]))
+        return CameraIntrinsics.from_sensor(
+            width,
+            height,
+            principal_offset_px=(dx * scale[0], dy * scale[1]),
+            distortion=self.build.eyes[camera].distortion,
+        )
 
     def camera_pose(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
         """(R, c): world-from-camera rotation in OpenCV convention and optical centre, world frame."""
@@ -320,7 +333,8 @@ class SimHead(Head):
         return self._poses[camera]
 
     def _pixel(self, camera: str, point: list[float]) -> tuple[float, float] | None:
-        """`project` in plain floats (it runs for every target candidate and detection)."""
+        """`project` in plain floats, through the lens (it runs for every target candidate and
+        detection)."""
         self._pose(camera)
         rot, (cx, cy, cz) = self._pose_lists[camera]
         dx, dy, dz = point[0] - cx, point[1] - cy, point[2] - cz
@@ -330,6 +344,10 @@ class SimHead(Head):
             return None
         x, y = dx * r0[0] + dy * r1[0] + dz * r2[0], dx * r0[1] + dy * r1[1] + dz * r2[1]
         k = self._intrinsics[camera]
+        coefficients = self._distortion[camera]
+        if coefficients is not None:
+            x, y = distort(coefficients, x / z, y / z)
+            return k.fx * x + k.cx, k.fy * y + k.cy
         return k.fx * x / z + k.cx, k.fy * y / z + k.cy
 
     def head_rotation(self) -> np.ndarray:
@@ -389,8 +407,14 @@ class SimHead(Head):
 
     def _renderer(self, size: tuple[int, int]) -> BinocularRenderer:
         if size not in self._renderers:
-            self._renderers[size] = BinocularRenderer(self.model, size[0], size[1], CAMERAS)
+            margin = self._lens(size).margin
+            self._renderers[size] = BinocularRenderer(self.model, size[0], size[1], CAMERAS, margin=margin)
         return self._renderers[size]
+
+    def _lens(self, size: tuple[int, int]) -> LensMaps:
+        if size not in self._lenses:
+            self._lenses[size] = LensMaps({cam: self.true_intrinsics(cam, size) for cam in CAMERAS})
+        return self._lenses[size]
 
     def _sensor(self, size: tuple[int, int]) -> SensorModel:
         if size not in self._sensors:
