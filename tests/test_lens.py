@@ -238,8 +238,9 @@ def _rollout_digest(obs_mode: str, build, steps: int = 4) -> str:
     return digest.hexdigest()[:16]
 
 
-# Made by running _rollout_digest on the commit before lens distortion existed (`git stash` of this
-# change, same venv, Mesa llvmpipe through EGL for the pixels).
+# Made by running this same rollout (copied into a script) on a checkout of d17bf1c, the commit
+# before lens distortion existed, with that checkout first on PYTHONPATH (same venv; the pixels
+# through Mesa llvmpipe and EGL).
 PRISTINE_FEATURES = {0: "39c18823a438686a", "nominal": "ed1dcc547feb0a9d"}
 PRISTINE_PIXELS = "3d851f3464bbc73d"  # obs_mode="pixels", build 1
 PRISTINE_RENDERER = "llvmpipe"
