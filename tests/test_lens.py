@@ -243,7 +243,8 @@ def _rollout_digest(obs_mode: str, build, steps: int = 4) -> str:
 # through Mesa llvmpipe and EGL).
 PRISTINE_FEATURES = {0: "39c18823a438686a", "nominal": "ed1dcc547feb0a9d"}
 PRISTINE_PIXELS = "3d851f3464bbc73d"  # obs_mode="pixels", build 1
-PRISTINE_RENDERER = "llvmpipe"
+# Another Mesa or LLVM may round some pixels differently: the digest holds only for this one.
+PRISTINE_RENDERER = "llvmpipe (LLVM 15.0.6, 256 bits) | 4.5 (Compatibility Profile) Mesa 22.3.6"
 
 
 @pytest.mark.parametrize("build", [0, "nominal"])
@@ -258,10 +259,10 @@ def test_zero_distortion_pixels_rollout_is_bit_identical_to_before():
     renderer = quiet_head(1, image_size=(16, 16))
     try:
         renderer.capture()  # makes its GL context current
-        name = GL.glGetString(GL.GL_RENDERER).decode(errors="replace")
+        name = " | ".join(GL.glGetString(key).decode(errors="replace") for key in (GL.GL_RENDERER, GL.GL_VERSION))
     finally:
         renderer.close()
-    if PRISTINE_RENDERER not in name:
+    if name != PRISTINE_RENDERER:
         pytest.skip(f"the pixel digest was made on {PRISTINE_RENDERER}; this GL is {name}")
     assert digest == PRISTINE_PIXELS
 
