@@ -10,6 +10,10 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
 - ppo: the features PPO agent at the demo's scale (100k saccades, build 0) for three training
   seeds, scored on build 0 and the held-out builds: mean and spread over seeds.
 - demo: the wall time of `dijit demo` (set-up excluded) and of its parts.
+- hardware_link: the README's hardware example as written: `dijit emulator --build 3` in its own
+  process, then `dijit calibrate` and `dijit evaluate --backend hardware --cameras twin` over its pty.
+- line_noise: `benchmarks/bench_line_noise.py` on this checkout and on the last commit whose
+  frames had no leading delimiter (LINE_NOISE_BEFORE, extracted with `git archive`).
 
 BANDS below states, once, the range each figure must lie in; tests/test_figures.py checks the
 recorded file against them (and, marked slow, a fresh run). Timings depend on the machine and
@@ -86,6 +90,13 @@ BANDS = {
     "ppo.held_out.*.*.primary_mean_deg": (1.5, 5.0),
     "ppo.train_wall_s_mean": (60, 1200),
     "demo.total_s": (60, 1500),
+    "hardware_link.calibrate_s": (5, 300),
+    "hardware_link.evaluate_s": (20, 900),
+    "hardware_link.homography.*.primary_mean_deg": (0.9, 1.45),
+    "line_noise.after.host_to_device.link_timeouts": (0, 0),
+    "line_noise.after.*.tick_latency_ms.p50": (10, 30),
+    "line_noise.before.host_to_device.link_timeouts": (2, 40),
+    "line_noise.before.device_to_host.tick_latency_ms.p50": (40, 250),
 }
 
 
@@ -283,6 +294,67 @@ def demo(work: Path) -> dict:
     }
 
 
+def hardware_link(work: Path) -> dict:
+    """The README's hardware example against `dijit emulator` in another process, timed."""
+    dijit = [sys.executable, "-m", "dijit_gym.cli"]
+    env = {**os.environ, "DIJIT_GYM_CACHE": str(work / "cache")}
+    emulator = subprocess.Popen(
+        [*dijit, "emulator", "--build", "3", "--link-dir", str(work), "--seconds", "1800"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        env=env,
+    )
+    try:
+        port = emulator.stdout.readline().strip()
+        link = ["--backend", "hardware", "--port", port, "--cameras", "twin", "--no-progress"]
+        times = {}
+        for name, args in (
+            ("calibrate", ["calibrate", *link, "--out", str(work / "cal.json")]),
+            ("evaluate", ["evaluate", *link, "--calibration", str(work / "cal.json"), "--out", str(work / "eval")]),
+        ):
+            t0 = time.perf_counter()
+            run = subprocess.run([*dijit, *args], capture_output=True, text=True, cwd=ROOT, env=env)
+            times[f"{name}_s"] = round(time.perf_counter() - t0, 1)
+            if run.returncode != 0:
+                raise RuntimeError(f"dijit {name} over the link failed: {run.stderr.strip().splitlines()[-1:]}")
+    finally:
+        emulator.terminate()
+        emulator.wait(timeout=30)
+    report = json.loads((work / "eval" / "report.json").read_text())
+    return {
+        **times,
+        "homography": _eye_figures(report),
+        "build_id": report["build_id"],
+        "command": "the README's hardware example (dijit emulator --build 3; calibrate, evaluate --cameras twin)",
+    }
+
+
+LINE_NOISE_BEFORE = "9b0ebf2"  # the last commit whose frames had no leading delimiter (issue 9)
+
+
+def line_noise(work: Path) -> dict:
+    """Line-noise campaign on this code and on LINE_NOISE_BEFORE's, same machine, same run."""
+    before = work / "before"
+    before.mkdir()
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", LINE_NOISE_BEFORE, "hw_bridge", "dijit_gym"], capture_output=True
+    )
+    if archive.returncode != 0:
+        raise RuntimeError(f"git archive {LINE_NOISE_BEFORE} failed (a clone with its history is needed)")
+    subprocess.run(["tar", "-x", "-C", str(before)], input=archive.stdout, check=True)
+    script = [sys.executable, str(HERE / "bench_line_noise.py")]
+    keep = ("link_timeouts", "ticks_completed", "commands_resent", "tick_latency_ms")
+    out = {}
+    for label, extra in (("after", []), ("before", ["--code", str(before)])):
+        result = _run_json([*script, *extra])
+        out[label] = {d: {k: result[d][k] for k in keep} for d in ("no_noise", "host_to_device", "device_to_host")}
+    out["before_commit"] = LINE_NOISE_BEFORE
+    out["command"] = f"python benchmarks/bench_line_noise.py [--code CHECKOUT_OF_{LINE_NOISE_BEFORE}]"
+    return out
+
+
 SECTIONS = {
     "controller": controller,
     "error_budget": error_budget,
@@ -291,6 +363,8 @@ SECTIONS = {
     "training_bench": training_bench,
     "ppo": ppo,
     "demo": demo,
+    "hardware_link": hardware_link,
+    "line_noise": line_noise,
 }
 
 
@@ -398,6 +472,34 @@ def bench_table(f: dict) -> str:
     return "\n".join(rows)
 
 
+def hardware_link_text(f: dict) -> str:
+    return (
+        f"the calibration took {f['calibrate_s']:.0f} s over the link, the evaluation "
+        f"{f['evaluate_s'] / 60:.1f} min;\nhomography on build 3 over the link: "
+        f"{_pair(f['homography'], 'primary_mean_deg')} deg mean primary error, left / right"
+    )
+
+
+def line_noise_table(f: dict) -> str:
+    def cell(r: dict) -> tuple[str, str]:
+        timeouts = f"{r['link_timeouts']} ({r['ticks_completed']} ticks, {r['commands_resent']} resent)"
+        latency = r["tick_latency_ms"]
+        return timeouts, f"{latency['p50']:.1f} ms ({latency['p90']:.1f})"
+
+    rows = [
+        "| direction, 50 bursts/s | before: link timeouts in 4 s | before: tick median (p90) "
+        "| after: link timeouts in 4 s | after: tick median (p90) |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for key, label in (
+        ("no_noise", "none (floor)"),
+        ("host_to_device", "host -> device"),
+        ("device_to_host", "device -> host"),
+    ):
+        rows.append("| " + " | ".join([label, *cell(f["before"][key]), *cell(f["after"][key])]) + " |")
+    return "\n".join(rows)
+
+
 def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     """Each text the docs quote from the recorded figures: {name: (file, text)}; the file contains it."""
     v = figures["error_budget"]["variants"]
@@ -437,10 +539,14 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
         f"| {train[agent]['env_small_actions_steps_per_s']:.0f} | {train[agent]['train_steps_per_s']:.0f} steps/s | | |"
         for agent, n in (("features", 16), ("pixels", 8))
     ]
+    readme["hardware link"] = hardware_link_text(figures["hardware_link"])
     agents_md = {"ppo seeds": seeds, "training bench": "\n".join(rows)}
-    return {name: ("README.md", text) for name, text in readme.items()} | {
-        name: ("docs/agents.md", text) for name, text in agents_md.items()
-    }
+    hardware_md = {"line noise table": line_noise_table(figures["line_noise"])}
+    return (
+        {name: ("README.md", text) for name, text in readme.items()}
+        | {name: ("docs/agents.md", text) for name, text in agents_md.items()}
+        | {name: ("docs/hardware.md", text) for name, text in hardware_md.items()}
+    )
 
 
 # ---- main --------------------------------------------------------------------------------------
