@@ -2,7 +2,9 @@
 
 An `AgentConfig` is saved as `config.json` beside the model (format "dijit-gym/ppo-agent",
 `FORMAT_VERSION`), so a trained agent says which observation mode, action scale and builds it
-belongs to, and `load_policy` can refuse an env it was not trained for.
+belongs to, and `load_policy` can refuse an env it was not trained for. The training summary
+beside it records the twin version the agent was trained on (`dijit_gym.sim.TWIN_VERSION`), so an
+agent is refused on a twin that behaves differently.
 """
 
 from __future__ import annotations
@@ -168,10 +170,12 @@ class AgentConfig:
 
 
 def save_config(config: AgentConfig, path: str | os.PathLike, summary: dict | None = None) -> Path:
-    """Write config.json atomically; `summary` (training time, steps, builds) rides along."""
+    """Write config.json atomically; `summary` (training time, steps, builds) rides along, with the
+    twin version the agent trains on (this twin's, unless `summary` says another)."""
+    from dijit_gym.sim import TWIN_VERSION
+
     data = config.to_dict()
-    if summary is not None:
-        data["summary"] = summary
+    data["summary"] = {"twin_version": TWIN_VERSION, **(summary or {})}
     return atomic_write_text(Path(path), json.dumps(data, indent=2) + "\n")
 
 
@@ -190,8 +194,14 @@ def read_config_file(path: str | os.PathLike) -> tuple[AgentConfig, dict]:
     summary = data.get("summary")
     if summary is not None and not isinstance(summary, dict):
         raise ValueError(f"{path}: summary must be an object, got {summary!r}")
+    # config.json files written before twin versions were recorded have none: all were trained on
+    # twin version 0.
+    summary = {"twin_version": 0, **(summary or {})}
+    twin_version = summary["twin_version"]
+    if twin_version is not None and (type(twin_version) is not int or twin_version < 0):
+        raise ValueError(f"{path}: summary.twin_version must be a non-negative integer, got {twin_version!r}")
     try:
-        return AgentConfig.from_dict(data), dict(summary or {})
+        return AgentConfig.from_dict(data), summary
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None
 

@@ -2,7 +2,8 @@
 
 `load_policy(path, env)` reads the run folder (`model.zip`, `vecnormalize.pkl`, `config.json`),
 refuses a run whose config.json does not say status "done", checks that the agent fits `env`
-(observation mode, action space and scale, image size) and
+(observation mode, action space and scale, image size, and the twin version it was trained on,
+where `env` is simulated: an agent trained in the twin is not refused on the real head) and
 returns a `TrainedAgentPolicy` that applies the saved observation scaling and statistics before
 SB3's own `predict`. Errors name what was expected.
 
@@ -95,6 +96,7 @@ def load_policy(path: str | os.PathLike, env=None, *, device: str = "cpu") -> Tr
             "so its model.zip is not that run's agent; train it again (`dijit train --overwrite`)"
         )
     if env is not None:
+        check_twin_version(files["config"], summary, env)
         check_env_matches(config, env)
     normalizer = None
     if config.norm_obs:
@@ -131,6 +133,18 @@ def load_policy(path: str | os.PathLike, env=None, *, device: str = "cpu") -> Tr
             f"agent, which observes {sorted(expected_keys)}"
         )
     return TrainedAgentPolicy(model, config, normalizer, summary)
+
+
+def check_twin_version(config_path: Path, summary: dict, env) -> None:
+    """AgentFileError when the agent was trained on another twin version than `env`'s simulated head."""
+    from dijit_gym.sim import twin_version_of
+
+    trained, current = summary.get("twin_version"), twin_version_of(env.unwrapped.head)
+    if trained is not None and current is not None and trained != current:
+        raise AgentFileError(
+            f"{config_path} says the agent was trained on twin version {trained}, this env's head is twin "
+            f"version {current}; retrain it on this twin (`dijit train`)"
+        )
 
 
 def check_env_matches(config: AgentConfig, env) -> None:

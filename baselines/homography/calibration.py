@@ -192,6 +192,8 @@ def calibrate(
     """
     from tqdm.auto import tqdm
 
+    from dijit_gym.sim import twin_version_of
+
     config = config or CalibrationConfig()
     pan_nodes, tilt_nodes = config.nodes()
     n, m = pan_nodes.size, tilt_nodes.size
@@ -279,6 +281,7 @@ def calibrate(
         created_utc=utc_now(),
         software=software_version(),
         duration_s=time.perf_counter() - t0,
+        twin_version=twin_version_of(head),
         board={
             "squares_x": board.squares_x,
             "squares_y": board.squares_y,

@@ -5,6 +5,12 @@ file records the build id and the image size it was taken at, carries a format v
 checksum, and is written atomically (a temporary file in the same folder, then a rename). Loading
 it for another build, another image size, or from a damaged file is a clear error.
 
+A calibration of the simulated head also records the twin version it was taken on
+(`dijit_gym.sim.TWIN_VERSION`): another twin version moves the same build differently, so such a
+file is refused on it. A real head has no twin version: its calibrations carry null, and the
+twin version is not checked on a real head (a simulated calibration reaching one, as through
+`dijit emulator`, which serves a simulated build's id, is tied to its unit by the build id alone).
+
 Per view the file keeps the board-to-image homography fitted to the detected ChArUco corners (from
 which any view-to-view homography H_k = G_s G_k^-1 follows), the number of corners, the fit's RMS
 residual and the IMU Euler angles the paper records; not the images themselves.
@@ -80,16 +86,33 @@ class Calibration:
     software: str = ""
     duration_s: float = float("nan")
     board: dict = dataclasses.field(default_factory=dict)
+    twin_version: int | None = None  # the twin's behaviour version it was taken on; None: a real head
 
     def __post_init__(self):
         object.__setattr__(self, "image_size", (int(self.image_size[0]), int(self.image_size[1])))
+        tv = self.twin_version
+        if tv is not None and (not isinstance(tv, int) or isinstance(tv, bool) or tv < 0):
+            raise ValueError(f"twin_version must be a non-negative integer or None, got {tv!r}")
 
-    def check_matches(self, build_id: str, image_size: tuple[int, int] | None = None) -> None:
-        """Raise CalibrationMismatchError unless this calibration belongs to that build (and size)."""
+    def check_matches(
+        self,
+        build_id: str,
+        image_size: tuple[int, int] | None = None,
+        twin_version: int | None = None,
+        *,
+        source: str = "calibration",
+    ) -> None:
+        """Raise CalibrationMismatchError unless this calibration belongs to that build (and size,
+        and twin version: the head's, None for a real head, which is not checked)."""
         if build_id != self.build_id:
             raise CalibrationMismatchError(
-                f"calibration is of build {self.build_id!r}, not of this head's build {build_id!r}; "
+                f"{source} is of build {self.build_id!r}, not of this head's build {build_id!r}; "
                 "recalibrate this head (`dijit calibrate`)"
+            )
+        if twin_version is not None and self.twin_version is not None and twin_version != self.twin_version:
+            raise CalibrationMismatchError(
+                f"{source} was taken on twin version {self.twin_version}, this head is twin version "
+                f"{twin_version}; recalibrate this head (`dijit calibrate`)"
             )
         if image_size is not None and tuple(image_size) != self.image_size:
             raise CalibrationMismatchError(
@@ -174,6 +197,7 @@ def calibration_to_dict(cal: Calibration) -> dict:
         "software": cal.software,
         "duration_s": None if not np.isfinite(cal.duration_s) else float(cal.duration_s),
         "board": dict(cal.board),
+        "twin_version": cal.twin_version,
         "cameras": {name: _camera_to_dict(c) for name, c in cal.cameras.items()},
     }
 
@@ -190,6 +214,9 @@ def calibration_from_dict(d: dict) -> Calibration:
         software=str(d.get("software", "")),
         duration_s=float("nan") if d.get("duration_s") is None else float(d["duration_s"]),
         board=dict(d.get("board", {})),
+        # Files written before twin versions were recorded have no field: all were made by twin
+        # version 0 (or on a real head, whose version is never checked).
+        twin_version=d.get("twin_version", 0),
     )
 
 
@@ -213,9 +240,14 @@ def save_calibration(cal: Calibration, path: str | os.PathLike) -> Path:
 
 
 def load_calibration(
-    path: str | os.PathLike, *, build_id: str | None = None, image_size: tuple[int, int] | None = None
+    path: str | os.PathLike,
+    *,
+    build_id: str | None = None,
+    image_size: tuple[int, int] | None = None,
+    twin_version: int | None = None,
 ) -> Calibration:
-    """Read a calibration file; with `build_id` (and `image_size`) also check it belongs to that head."""
+    """Read a calibration file; with `build_id` (and `image_size`, `twin_version`: the head's, None
+    for a real head) also check it belongs to that head."""
     path = Path(path)
     if not path.is_file():
         raise CalibrationFileError(f"no calibration file at {path}; run `dijit calibrate` first")
@@ -240,5 +272,5 @@ def load_calibration(
     except (KeyError, TypeError, ValueError) as exc:
         raise CalibrationFileError(f"calibration file {path} is damaged ({exc})") from exc
     if build_id is not None:
-        cal.check_matches(build_id, image_size)
+        cal.check_matches(build_id, image_size, twin_version, source=f"calibration file {path}")
     return cal

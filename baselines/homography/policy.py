@@ -18,6 +18,7 @@ from baselines.homography.mapping import SaccadeMapping, TargetOutOfRangeError
 from baselines.saccade_policy import SaccadePolicy
 from dijit_gym.camera_model import CameraIntrinsics
 from dijit_gym.envs.actions import MotorActionMapping
+from dijit_gym.sim import twin_version_of
 
 OUT_OF_RANGE = ("warn", "raise", "ignore")
 
@@ -67,7 +68,7 @@ class HomographySaccadePolicy(SaccadePolicy):
         calibration = calibration or load_or_calibrate(
             base.head, path=path, calibrate_if_missing=calibrate_if_missing, progress=progress, config=config
         )
-        calibration.check_matches(base.head.build_id, tuple(base.head.image_size))
+        calibration.check_matches(base.head.build_id, tuple(base.head.image_size), twin_version_of(base.head))
         return cls(calibration, base.action_mapping, **kwargs)
 
     def eye_command(self, camera: str, target_px: np.ndarray, motors: np.ndarray) -> tuple[int, int]:
@@ -90,7 +91,9 @@ def load_or_calibrate(
 
     path = Path(path) if path is not None else default_calibration_path(head.build_id, head.image_size)
     if path.is_file() or not calibrate_if_missing:
-        return load_calibration(path, build_id=head.build_id, image_size=tuple(head.image_size))
+        return load_calibration(
+            path, build_id=head.build_id, image_size=tuple(head.image_size), twin_version=twin_version_of(head)
+        )
     from baselines.homography.calibration import calibrate
     from dijit_gym.atomic import check_output_file
 

@@ -71,6 +71,8 @@ def evaluate(
     progress: bool = True,
 ) -> tuple[dict, Path]:
     """Run the protocol for `policy` on one build; write the three files; return (report, out_dir)."""
+    from dijit_gym.sim import twin_version_of
+
     config = config or ProtocolConfig()
     out_dir = check_report_dir(out_dir if out_dir is not None else default_out_dir(policy, build))
     env = make_env(build, obs_mode=obs_mode, image_size=image_size, backend=backend, **(env_kwargs or {}))
@@ -91,6 +93,7 @@ def evaluate(
                 "step_deg": calibration.step_deg,
                 "skipped_views": len(calibration.skipped),
                 "created_utc": calibration.created_utc,
+                "twin_version": calibration.twin_version,
             }
         report = build_report(
             policy=policy,
@@ -101,6 +104,7 @@ def evaluate(
             protocol=dataclasses.asdict(config),
             predict_ms=result.predict_ms,
             extra=extra,
+            twin_version=twin_version_of(head),
         )
     finally:
         env.close()

@@ -1,8 +1,10 @@
 """report.json and the Markdown table that puts a policy's numbers beside the paper's.
 
-report.json is a file a user keeps: it carries a format version, the build it was measured on and
-the software that made it, holds every per-trial record (so the figures can be recomputed), and is
-written atomically.
+report.json is a file a user keeps: it carries a format version, the build it was measured on,
+the twin version it was measured on (`dijit_gym.sim.TWIN_VERSION`; null on a real head) and the
+software that made it, holds every per-trial record (so the figures can be recomputed), and is
+written atomically. `load_report` refuses a report of another twin version than the current one
+(its figures describe a twin that behaves differently), unless told which version to accept.
 """
 
 from __future__ import annotations
@@ -89,8 +91,10 @@ def build_report(
     protocol: dict,
     predict_ms: list[float] | None = None,
     extra: dict | None = None,
+    twin_version: int | None = None,
 ) -> dict:
-    """The report dict: summary figures, the paper's, and every record."""
+    """The report dict: summary figures, the paper's, and every record. `twin_version`: the
+    simulated head's (`dijit_gym.sim.twin_version_of`), None for a real head."""
     summary = stats.trial_summary(trials)
     ms = sorted(predict_ms or [])
     timing = {
@@ -105,6 +109,7 @@ def build_report(
         "policy": policy,
         "build_seed": build_seed,
         "build_id": build_id,
+        "twin_version": twin_version,
         "trials": summary["trials"],
         "starts": summary["starts"],
         "eyes": summary["eyes"],
@@ -140,7 +145,13 @@ def write_json(doc: dict, path: str | os.PathLike) -> Path:
     return atomic_write_text(path, json.dumps(_jsonable(doc), indent=1, allow_nan=False))
 
 
-def load_report(path: str | os.PathLike) -> dict:
+CURRENT_TWIN = "current"
+
+
+def load_report(path: str | os.PathLike, *, twin_version: int | str | None = CURRENT_TWIN) -> dict:
+    """Read report.json; ValueError naming the file when it is not one, or when it was measured on
+    another twin version than `twin_version` ("current": `dijit_gym.sim.TWIN_VERSION`; None:
+    any). A real head's report (twin version null) is never refused for it."""
     path = Path(path)
     try:
         doc = json.loads(path.read_bytes().decode("utf-8"))
@@ -148,6 +159,19 @@ def load_report(path: str | os.PathLike) -> dict:
         raise ValueError(f"cannot read evaluation report {path}: {exc}") from None
     if not isinstance(doc, dict) or doc.get("format") != REPORT_FORMAT or doc.get("format_version") != REPORT_VERSION:
         raise ValueError(f"{path} is not a version-{REPORT_VERSION} dijit-gym evaluation report")
+    # Reports written before twin versions were recorded have no field: all were measured on twin
+    # version 0 (or on a real head).
+    doc.setdefault("twin_version", 0)
+    if twin_version == CURRENT_TWIN:
+        from dijit_gym.sim import TWIN_VERSION
+
+        twin_version = TWIN_VERSION
+    measured = doc["twin_version"]
+    if twin_version is not None and measured is not None and measured != twin_version:
+        raise ValueError(
+            f"evaluation report {path} was measured on twin version {measured}, not twin version "
+            f"{twin_version}; re-evaluate (`dijit evaluate`) on this twin"
+        )
     return doc
 
 

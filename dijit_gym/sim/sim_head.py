@@ -184,6 +184,18 @@ class SimHead(Head):
         return self.build.build_id
 
     @property
+    def twin_version(self) -> int:
+        """The behaviour version of this twin (`dijit_gym.sim.TWIN_VERSION`), which files made on it record."""
+        from dijit_gym.sim import TWIN_VERSION
+
+        return TWIN_VERSION
+
+    @property
+    def target_detector(self) -> str:
+        """How `locate_target` finds the marker: "projection" or "aruco" (see the class docstring)."""
+        return self._target_detector
+
+    @property
     def state(self) -> HeadState:
         return self._state
 
