@@ -141,6 +141,14 @@ def register(subparsers) -> None:
         choices=("features", "pixels", "both"),
         help="observation mode the policy expects (default features)",
     )
+    p.add_argument(
+        "--detector",
+        default=None,
+        metavar="projection|aruco",
+        help="how the simulated head finds the target: projection (its true image position plus "
+        "0.1 px noise, never fails in view; the default) or aruco (OpenCV marker detection on the "
+        "rendered frames, as on the real head; lost targets are counted and left out)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -150,14 +158,18 @@ def run(args) -> int:
     from dijit_gym.evaluation.protocol import ProtocolConfig
     from dijit_gym.evaluation.report import markdown_table
 
+    detector = {} if args.detector is None else {"detector": args.detector}
     config = ProtocolConfig(
         n_home=args.trials[0],
         n_previous=args.trials[1],
         repeat_positions=args.repeatability[0],
         repeats=args.repeatability[1],
         seed=args.seed,
+        **detector,
     )
     env_kwargs = hardware_env_kwargs(args)
+    if env_kwargs and args.detector is not None:
+        raise ValueError("--detector chooses the simulated head's detector; a hardware head detects with its own")
     build = build_of(args)
     out = args.out if args.out is not None else default_out_dir(args.policy, "hardware" if env_kwargs else build)
     check_report_dir(out)  # before the protocol, not after it

@@ -52,6 +52,17 @@ def make_env(build, *, obs_mode: str = "features", image_size=(640, 432), backen
     )
 
 
+def with_detector(head_kwargs: dict | None, detector: str) -> dict:
+    """SimHead kwargs with the protocol's target detector; ValueError if they name another."""
+    head_kwargs = dict(head_kwargs or {})
+    if head_kwargs.setdefault("target_detector", detector) != detector:
+        raise ValueError(
+            f"head_kwargs ask for the {head_kwargs['target_detector']!r} detector, the protocol for {detector!r}; "
+            "choose it with the protocol's detector"
+        )
+    return head_kwargs
+
+
 def default_out_dir(policy: str, build) -> Path:
     name = re.sub(r"[^A-Za-z0-9._-]+", "_", f"{policy}_{build}").strip("_")
     return Path("out") / "eval" / name
@@ -70,12 +81,19 @@ def evaluate(
     env_kwargs: dict | None = None,
     progress: bool = True,
 ) -> tuple[dict, Path]:
-    """Run the protocol for `policy` on one build; write the three files; return (report, out_dir)."""
+    """Run the protocol for `policy` on one build; write the three files; return (report, out_dir).
+
+    `config.detector` chooses the simulated head's target detector; a hardware head detects with
+    its own camera source (ArUco in a real camera's images), and report.json's `detector` says so.
+    """
     from dijit_gym.sim import twin_version_of
 
     config = config or ProtocolConfig()
     out_dir = check_report_dir(out_dir if out_dir is not None else default_out_dir(policy, build))
-    env = make_env(build, obs_mode=obs_mode, image_size=image_size, backend=backend, **(env_kwargs or {}))
+    env_kwargs = dict(env_kwargs or {})
+    if backend == "mujoco":
+        env_kwargs["head_kwargs"] = with_detector(env_kwargs.get("head_kwargs"), config.detector)
+    env = make_env(build, obs_mode=obs_mode, image_size=image_size, backend=backend, **env_kwargs)
     try:
         pol = make_policy(policy, env, calibration_path=calibration_path, seed=config.seed, progress=progress)
         result = run_protocol(env, pol, config, progress=progress)
@@ -85,6 +103,7 @@ def evaluate(
             "obs_mode": obs_mode,
             "image_size": list(head.image_size),
             "backend": backend,
+            "detector": config.detector if backend == "mujoco" else "the hardware head's own",
         }
         calibration = getattr(pol, "calibration", None)
         if calibration is not None:

@@ -9,8 +9,22 @@ saccade made only where the primary error exceeded 1 deg. Repeatability: 10 targ
 The harness drives the env through reset options, step and info, and the policy only through
 `predict(obs, state, episode_start, deterministic)`, so PPO agents are scored exactly like the
 baselines. Beyond the Gymnasium API it reads `env.unwrapped.head` (intrinsics, and
-`locate_target()` in pixel modes) and `corrective_threshold_deg`. Records are plain dicts (see
-`stats`), so the statistics are pure and testable.
+`locate_target()` in pixel modes; the scene's ground truth where a detection failed) and
+`corrective_threshold_deg`. Records are plain dicts (see `stats`), so the statistics are pure and
+testable.
+
+Detection (`ProtocolConfig.detector`): the simulated head reports the target either by projecting
+its true position (plus 0.1 px noise; fast, and it never fails while the target is in the image)
+or by detecting the ArUco marker in the rendered frames with OpenCV, as the paper does on the real
+head, which can fail (blur, exposure, a marker cut by the image border). An eye's target is
+*lost* in a trial when the detector missed it while it was in that eye's image: at the start (the
+policy has nothing to aim at), after the primary saccade or after the corrective one (the error
+could not be measured as on the real head). Such a trial is kept in the records with the stage it
+was lost at (`lost`), counted in that eye's `n_lost` and left out of that eye's statistics; its
+error is never replaced by a made-up number. A target that really left the image is no detector
+failure: it is a miss, charged its true angle as before. A head with no ground truth (a real head)
+cannot tell the two apart, so there every missed detection is lost. The error itself is the env's
+(`info`): from the detected pixel where the target was found, its true projection where not.
 """
 
 from __future__ import annotations
@@ -27,6 +41,10 @@ from dijit_gym.head import CAMERAS
 # The paper's bins (envs/targets.py), with no target closer than 0.3 deg to the image centre.
 PAPER_BINS_DEG = ((0.3, targets.PAPER_BINS_DEG[0][1]),) + targets.PAPER_BINS_DEG[1:]
 PAPER_BIN_SHARES = targets.PAPER_BIN_PROBS
+# How the simulated head reports the target (SimHead's target_detector): see the module docstring.
+DETECTORS = ("projection", "aruco")
+# Where a lost trial was lost (stats.LOST_STAGES names them for the records).
+START, PRIMARY, CORRECTIVE = "start", "primary", "corrective"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,8 +63,12 @@ class ProtocolConfig:
     seed: int = 0
     max_steps: int = 2  # primary + corrective
     placement_retries: int = 60
+    # "projection" (today's default: ground truth plus noise) or "aruco" (OpenCV on the frames).
+    detector: str = "projection"
 
     def __post_init__(self):
+        if self.detector not in DETECTORS:
+            raise ValueError(f"detector must be one of {', '.join(DETECTORS)}, got {self.detector!r}")
         if self.n_home < 1 or self.n_previous < 0:
             raise ValueError(
                 f"need n_home >= 1 (the first trial starts from home) and n_previous >= 0, "
@@ -165,10 +187,52 @@ def _in_bin(info: dict, bin_index: int, config: ProtocolConfig) -> bool:
     return all(lo <= float(a) < hi for a in amplitudes.values())
 
 
+def check_detector(env, config: ProtocolConfig) -> None:
+    """ValueError unless a simulated head detects the target as `config.detector` says (a hardware
+    head detects with its own camera source: ArUco in the images of real cameras)."""
+    from dijit_gym.sim.sim_head import SimHead
+
+    head = env.unwrapped.head
+    if isinstance(head, SimHead) and head.target_detector != config.detector:
+        raise ValueError(
+            f"the protocol asks for the {config.detector!r} detector, this env's head uses "
+            f"{head.target_detector!r}; make the env with head_kwargs={{'target_detector': {config.detector!r}}} "
+            "(evaluate() does)"
+        )
+
+
+def lost_eyes(env, detected: dict) -> dict:
+    """Per eye, whether the detector missed a target that was in that eye's image (see the module
+    docstring); without ground truth (a real head) every miss counts."""
+    out = dict.fromkeys(CAMERAS, False)
+    missed = [cam for cam in CAMERAS if not detected[cam]]
+    if not missed:
+        return out  # the common case: no ground truth is touched
+    scene = getattr(env.unwrapped.head, "scene", None)  # as the env finds it (also behind the emulator)
+    sim = None if scene is None else scene.head
+    for cam in missed:
+        if sim is None:
+            out[cam] = True
+            continue
+        pixel = sim.project(cam, scene.target_position)
+        out[cam] = pixel is not None and sim.true_intrinsics(cam).in_image(pixel, margin=2)
+    return out
+
+
+def _detected_in_obs(obs) -> dict | None:
+    """Per eye, whether the observation reports the target (features modes); None in pixels mode,
+    where the policy sees images and no detector."""
+    if not isinstance(obs, dict) or "target_visible" not in obs:
+        return None
+    seen = np.asarray(obs["target_visible"], dtype=np.float64).reshape(-1)
+    return {cam: bool(seen[e] > 0.5) for e, cam in enumerate(CAMERAS)}
+
+
 def _episode(env, policy, obs, timer: _Timer, max_steps: int):
-    """One trial: the primary saccade, then the corrective one if the env asks for it."""
+    """One trial: the primary saccade, then the corrective one if the env asks for it. Also, per
+    step, which eyes lost the target on landing (`lost_eyes`)."""
     state, episode_start = None, np.ones(1, dtype=bool)
-    infos, observations = [], []
+    infos, observations, lost = [], [], []
     for _ in range(max_steps):
         t0 = time.perf_counter()
         action, state = policy.predict(obs, state=state, episode_start=episode_start, deterministic=True)
@@ -176,13 +240,24 @@ def _episode(env, policy, obs, timer: _Timer, max_steps: int):
         obs, _reward, terminated, truncated, info = env.step(action)
         infos.append(info)
         observations.append(obs)
+        lost.append(lost_eyes(env, {cam: not info.get(f"{cam}_target_lost", False) for cam in CAMERAS}))
         episode_start = np.zeros(1, dtype=bool)
         if terminated or truncated:
             break
-    return infos, observations
+    return infos, observations, lost
 
 
-def _eye_record(cam: str, primary: dict, final: dict, corrected: bool) -> dict:
+def _lost_stage(cam: str, at_start: dict | None, on_landing: list[dict]) -> str | None:
+    """The first stage at which `cam` lost the target, or None."""
+    if at_start is not None and at_start[cam]:
+        return START
+    for stage, lost in zip((PRIMARY, CORRECTIVE), on_landing):
+        if lost[cam]:
+            return stage
+    return None
+
+
+def _eye_record(cam: str, primary: dict, final: dict, corrected: bool, lost: str | None) -> dict:
     return {
         "amplitude_deg": float(primary[f"{cam}_amplitude_deg"]),
         "primary_deg": float(primary[f"{cam}_error_deg"]),
@@ -192,7 +267,8 @@ def _eye_record(cam: str, primary: dict, final: dict, corrected: bool) -> dict:
         "corrective_h_deg": float(final[f"{cam}_error_h_deg"]),
         "corrective_v_deg": float(final[f"{cam}_error_v_deg"]),
         "corrected": bool(corrected),
-        "target_lost": bool(final.get(f"{cam}_target_lost", False)),
+        "target_lost": bool(final.get(f"{cam}_target_lost", False)),  # not detected after the last saccade
+        "lost": lost,  # None, or the stage the detector lost an in-view target at: left out of the statistics
     }
 
 
@@ -201,6 +277,7 @@ def run_trials(env, policy, config: ProtocolConfig | None = None, *, progress: b
     from tqdm.auto import tqdm
 
     config = config or ProtocolConfig()
+    check_detector(env, config)
     threshold = float(getattr(env.unwrapped, "corrective_threshold_deg", 1.0))
     rng = np.random.default_rng([config.seed, 7])
     timer = timer or _Timer()
@@ -211,7 +288,9 @@ def run_trials(env, policy, config: ProtocolConfig | None = None, *, progress: b
     for spec in tqdm(plan_trials(config), desc="trials", unit="trial", disable=not progress):
         target = {key: spec[key] for key in ("amplitude_deg", "direction_deg", "depth_m")}
         obs, info, used = place_target(env, spec["start"], target, rng, config, spec["bin"])
-        infos, _ = _episode(env, policy, obs, timer, config.max_steps)
+        detected = _detected_in_obs(obs)
+        at_start = None if detected is None else lost_eyes(env, detected)
+        infos, _, on_landing = _episode(env, policy, obs, timer, config.max_steps)
         primary, final = infos[0], infos[-1]
         rec = {
             "index": spec["index"],
@@ -222,7 +301,7 @@ def run_trials(env, policy, config: ProtocolConfig | None = None, *, progress: b
         }
         for cam in CAMERAS:
             corrected = len(infos) > 1 and primary[f"{cam}_error_deg"] > threshold
-            rec[cam] = _eye_record(cam, primary, final, corrected)
+            rec[cam] = _eye_record(cam, primary, final, corrected, _lost_stage(cam, at_start, on_landing))
         records.append(rec)
     return records
 
@@ -250,6 +329,7 @@ def run_repeatability(
     from tqdm.auto import tqdm
 
     config = config or ProtocolConfig()
+    check_detector(env, config)
     if config.repeat_positions == 0:
         return []
     rng = np.random.default_rng([config.seed, 10])
@@ -265,8 +345,10 @@ def run_repeatability(
             for r in range(config.repeats):
                 obs, _info, target = place_target(env, "home", target, rng, config)
                 home_px = _target_pixels(env, obs)
-                infos, observations = _episode(env, policy, obs, timer, 1)
+                at_home = lost_eyes(env, {cam: home_px[cam] is not None for cam in CAMERAS})
+                infos, observations, _ = _episode(env, policy, obs, timer, 1)
                 landing_px = _target_pixels(env, observations[0])
+                on_landing = lost_eyes(env, {cam: landing_px[cam] is not None for cam in CAMERAS})
                 info = infos[0]
                 position = info.get("ground_truth", {}).get("target_position")
                 if r == 0 and position is not None:
@@ -286,6 +368,7 @@ def run_repeatability(
                         "home_v_deg": hv,
                         "error_h_deg": lh,
                         "error_v_deg": lv,
+                        "lost": _lost_stage(cam, at_home, [on_landing]),
                     }
                 records.append(rec)
                 bar.update(1)

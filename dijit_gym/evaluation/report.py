@@ -240,6 +240,10 @@ def markdown_table(report: dict) -> str:
         + _fmt(eyes["right"]["frac_corrected"], "pct")
         + " |"
     )
+    lost = [eyes[cam].get("n_lost", 0) for cam in CAMERAS]
+    lines.append(f"| trials lost by the detector (left out above) | n/a | {lost[0]} | n/a | {lost[1]} |")
+    detector = report.get("detector") or report.get("protocol", {}).get("detector", "projection")
+    lines += ["", f"Target detection: {detector}."]
     rep = report.get("repeatability", {})
     if rep.get("positions"):
         lines += [
@@ -254,6 +258,8 @@ def markdown_table(report: dict) -> str:
             for cam in CAMERAS:
                 cells += [_fmt(PAPER["repeatability"][cam][key]), _fmt(rep["eyes"][cam][key])]
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lost = [rep["eyes"][cam].get("n_lost", 0) for cam in CAMERAS]
+        lines.append(f"| saccades lost by the detector (left out above) | n/a | {lost[0]} | n/a | {lost[1]} |")
     timing = report.get("timing", {})
     if timing.get("predict_mean_ms") is not None:
         lines += [

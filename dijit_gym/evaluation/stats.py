@@ -3,17 +3,22 @@
 A trial record is a dict (it goes into report.json as is):
     {"index": int, "start": "home" | "previous", "steps": int, "bin": int (planned; optional),
      "left":  {"amplitude_deg", "primary_deg", "primary_h_deg", "primary_v_deg",
-               "corrective_deg", "corrective_h_deg", "corrective_v_deg", "corrected": bool},
+               "corrective_deg", "corrective_h_deg", "corrective_v_deg", "corrected": bool,
+               "lost": None | "start" | "primary" | "corrective" (optional)},
      "right": {...}}
 `corrective_*` is the error after the corrective saccade where one was made, else the primary
-error (the paper's "after a corrective saccade" figures are over all trials).
+error (the paper's "after a corrective saccade" figures are over all trials). `lost`: the stage at
+which the detector lost a target that was in the eye's image (`protocol`); such a trial is
+counted in that eye's `n_lost` and left out of all of that eye's figures, primary and corrective
+alike (so both are over the same trials); records without the key (older reports) are not lost.
 
 A repeatability record is
     {"position": int, "repeat": int,
      "left": {"amplitude_deg", "home_h_deg", "home_v_deg", "error_deg", "error_h_deg", "error_v_deg"},
      "right": {...}}
 with signed horizontal/vertical angles (target eccentricity at home, landing error after the
-primary saccade), since a spread is asked of them.
+primary saccade), since a spread is asked of them; a record lost in an eye (its `lost` set) is
+left out of that eye's figures and counted in its `n_lost`.
 
 Standard deviations are sample SDs (ddof = 1); missing values (NaN: a target not seen) are left
 out; undefined numbers (an empty bin) are None.
@@ -87,8 +92,17 @@ def _column(records: Sequence[dict], cam: str, key: str) -> np.ndarray:
     return np.array([np.nan if r[cam][key] is None else float(r[cam][key]) for r in records], dtype=np.float64)
 
 
+def is_lost(record: dict, cam: str) -> bool:
+    """Whether the detector lost this record's target in `cam` (see the module docstring)."""
+    return bool(record[cam].get("lost"))
+
+
 def eye_summary(records: Sequence[dict], cam: str) -> dict:
-    """One eye over trial records: primary and corrective summaries, amplitudes, share corrected."""
+    """One eye over trial records: primary and corrective summaries, amplitudes, share corrected,
+    over the trials whose target that eye did not lose; `n_lost` counts the others."""
+    kept = [r for r in records if not is_lost(r, cam)]
+    n_lost = len(records) - len(kept)
+    records = kept
     amp = _column(records, cam, "amplitude_deg")
     out = {}
     for phase in PHASES:
@@ -105,6 +119,7 @@ def eye_summary(records: Sequence[dict], cam: str) -> dict:
         "bins": {label: _mean(np.array([amplitude_bin(a) == label for a in amp], dtype=float)) for label in BIN_LABELS},
     }
     out["frac_corrected"] = _mean(corrected)
+    out["n_lost"] = n_lost
     return out
 
 
@@ -129,15 +144,18 @@ def repeatability_summary(records: Sequence[dict]) -> dict:
     groups = {p: [r for r in records if int(r["position"]) == p] for p in positions}
     eyes = {}
     for cam in CAMERAS:
+        kept = [r for r in records if not is_lost(r, cam)]
+        kept_groups = {p: [r for r in g if not is_lost(r, cam)] for p, g in groups.items()}
 
-        def mean_sd(key: str, cam=cam) -> float | None:
-            sds = [_sd(_column(g, cam, key)) for g in groups.values()]
+        def mean_sd(key: str, cam=cam, kept_groups=kept_groups) -> float | None:
+            sds = [_sd(_column(g, cam, key)) for g in kept_groups.values() if g]
             sds = [s for s in sds if s is not None]
             return _mean(np.array(sds)) if sds else None
 
         eyes[cam] = {
-            "mean_amplitude_deg": _mean(_column(records, cam, "amplitude_deg")),
-            "mean_error_deg": _mean(_column(records, cam, "error_deg")),
+            "n_lost": len(records) - len(kept),
+            "mean_amplitude_deg": _mean(_column(kept, cam, "amplitude_deg")),
+            "mean_error_deg": _mean(_column(kept, cam, "error_deg")),
             "sd_home_h_deg": mean_sd("home_h_deg"),
             "sd_home_v_deg": mean_sd("home_v_deg"),
             "sd_landing_h_deg": mean_sd("error_h_deg"),
