@@ -19,7 +19,8 @@ or by detecting the ArUco marker in the rendered frames with OpenCV, as the pape
 head, which can fail (blur, exposure, a marker cut by the image border). An eye's target is
 *lost* in a trial when the detector missed it while it was in that eye's image: at the start (the
 policy has nothing to aim at), after the primary saccade or after the corrective one (the error
-could not be measured as on the real head). Such a trial is kept in the records with the stage it
+could not be measured as on the real head; in pixels mode the policy sees images, not a
+detector, so only the landings count). Such a trial is kept in the records with the stage it
 was lost at (`lost`), counted in that eye's `n_lost` and left out of that eye's statistics; its
 error is never replaced by a made-up number. A target that really left the image is no detector
 failure: it is a miss, charged its true angle as before. A head with no ground truth (a real head)
@@ -43,7 +44,7 @@ PAPER_BINS_DEG = ((0.3, targets.PAPER_BINS_DEG[0][1]),) + targets.PAPER_BINS_DEG
 PAPER_BIN_SHARES = targets.PAPER_BIN_PROBS
 # How the simulated head reports the target (SimHead's target_detector): see the module docstring.
 DETECTORS = ("projection", "aruco")
-# Where a lost trial was lost (stats.LOST_STAGES names them for the records).
+# The stages a trial's target can be lost at: the values of a record's `lost`.
 START, PRIMARY, CORRECTIVE = "start", "primary", "corrective"
 
 
