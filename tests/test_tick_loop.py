@@ -1,6 +1,7 @@
 """The compiled tick loop and its numpy reference give the same simulation, bit for bit; where the
 kernel cannot run, heads fall back to the reference with one warning."""
 
+import dataclasses
 import re
 import shutil
 import warnings
@@ -12,18 +13,19 @@ import pytest
 
 import dijit_gym
 from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_LO
-from dijit_gym.sim import SimHead, tick_loop
+from dijit_gym.sim import BuildParams, SimHead, tick_loop
+from dijit_gym.sim.build import per_motor
 from dijit_gym.sim.sim_head import RIGHT_EYE_MOTORS
 from dijit_gym.sim.tick_loop import CTickLoop, PythonTickLoop, ServoBank, c_kernel_available
 
 needs_kernel = pytest.mark.skipif(not c_kernel_available(), reason="the C tick loop was not built")
 
 
-def _trajectory(implementation: str) -> np.ndarray:
+def _trajectory(implementation: str, build=2) -> np.ndarray:
     """Saccades, single frames and settles on a realistic build; every state it passes through:
     commands still on their way while ticking frame by frame, several in flight at once, and
     tick budgets that end before the right eye's command arrives or before the servos stop."""
-    head = SimHead(2, seed=5, tick_loop=implementation)
+    head = SimHead(build, seed=5, tick_loop=implementation)
     rng = np.random.default_rng(1)
     rows = []
     for i in range(48):
@@ -55,6 +57,23 @@ def test_c_and_python_tick_loops_give_identical_trajectories():
     assert c.shape == python.shape
     np.testing.assert_array_equal(c, python)
     assert np.ptp(c[:, -9:], axis=0).max() > 10  # the servos really moved
+
+
+@needs_kernel
+def test_c_and_python_tick_loops_agree_with_every_load_effect_on():
+    """Preload and overtravel move the play's edges the loop clips into (also for the right eye's
+    command on its way); overshoot, track error and breakaway act on the pulse's potentiometer error."""
+    effects = {
+        "preload": per_motor(tilt=0.7),
+        "overtravel": per_motor(pan=0.05, tilt=0.05),
+        "overshoot": per_motor(pan=-0.03, tilt=-0.03),
+        "track_sd_deg": per_motor(pan=0.5, tilt=0.25),
+        "breakaway_deg": per_motor(pan=1.2, tilt=1.2),
+    }
+    build = dataclasses.replace(BuildParams.from_seed(2), name="effects", **effects)
+    c, python = _trajectory("c", build), _trajectory("python", build)
+    np.testing.assert_array_equal(c, python)
+    assert not np.array_equal(c, _trajectory("python"))  # the effects changed the trajectory
 
 
 @pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler: the numpy loop is the fallback")

@@ -27,9 +27,12 @@ typedef struct {
   const double *shaft;            /* MjData qpos of the servo rotors */
   const double *shaft_vel;        /* MjData qvel of the servo rotors */
   double *output;                 /* servo output after backlash (state) */
-  const double *backlash;         /* width of the backlash gap */
+  double *play_lo;                /* edges of the play, relative to the shaft (ServoPlay) */
+  double *play_hi;
   const double *next_pulse;       /* a command on its way (the right eye's, 33 ms after the */
-  const double *next_pot_error;   /* left's): pulse and potentiometer error from `switch_at` */
+  const double *next_pot_error;   /* left's): pulse, potentiometer error and play edges from */
+  const double *next_play_lo;     /* `switch_at` */
+  const double *next_play_hi;
 } dijit_servo_bank;
 
 /* Must match _LinkageStruct in tick_loop.py; the numbers of HeadLinkage.kernel_params(). */
@@ -60,6 +63,8 @@ int dijit_run_ticks(const dijit_servo_bank *b, int max_ticks, int settle, int st
       for (int i = 0; i < b->n; i++) {
         b->pulse[i] = b->next_pulse[i];
         b->pot_error[i] = b->next_pot_error[i];
+        b->play_lo[i] = b->next_play_lo[i];
+        b->play_hi[i] = b->next_play_hi[i];
       }
     }
     for (int i = 0; i < b->n; i++) {
@@ -73,8 +78,7 @@ int dijit_run_ticks(const dijit_servo_bank *b, int max_ticks, int settle, int st
     ticks++;
     int moving = 0;
     for (int i = 0; i < b->n; i++) {
-      double half = b->backlash[i] / 2;
-      double lo = b->shaft[i] - half, hi = b->shaft[i] + half;
+      double lo = b->shaft[i] + b->play_lo[i], hi = b->shaft[i] + b->play_hi[i];
       double out = b->output[i] > lo ? b->output[i] : lo;
       b->output[i] = out < hi ? out : hi;
       if (fabs(b->shaft_vel[i]) > tol) moving = 1;

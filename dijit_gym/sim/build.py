@@ -22,7 +22,7 @@ import numpy as np
 from dijit_gym.camera_model import NO_DISTORTION, check_distortion
 from dijit_gym.head import CAMERAS, MOTORS, N_MOTORS
 from dijit_gym.sim.linkage import EyeLinkage, FourBar, NeckLinkage
-from dijit_gym.sim.servo import SERVOS
+from dijit_gym.sim.servo import SERVOS, TRACK_GRID_DEG
 
 # ---- design (estimates) -------------------------------------------------------------------
 # Servo horn (12 mm) shorter than the frame's attachment arm (17 mm, the radius of the
@@ -79,6 +79,57 @@ STRONGEST_DISTORTIONS = tuple(
 )
 
 
+# Load effects: how the landing depends on the move and the load. Zero in every build today; the
+# next twin version draws them per build (and bumps the env versions). Intended ranges per motor
+# kind, all estimates (the paper gives no servo figures; the "best" variant of
+# benchmarks/shape_targets.py is the combination that comes closest to the paper's error shape):
+# - preload (share of the play a steady load holds closed, signed by the flank it loads; in
+#   linkage.ServoPlay): the camera (~50 g with lens and frame, estimate) has its centre of mass
+#   ~10 mm ahead of the tilt axis (DESIGN_OPTICAL_OFFSET_M): ~5 mN m of gravity torque on the tilt
+#   servo, of the order of the printed pivots' friction, so it holds part to all of the tilt play
+#   closed and tilt lands the same way from either side. Pan's axis is vertical and roll is
+#   balanced: no steady load.
+# - overtravel (share of each move by which the frame's inertia carries the output ahead of the
+#   pushing flank, within the play; ServoPlay): the horn stops within a tick from 600 deg/s while
+#   the frame rides on pin clearances. It stays where it was thrown, so a corrective saccade
+#   takes it out; it moves backlash error from one approach side to the other.
+# - overshoot (share of each move by which the shaft rests beyond its pulse; negative: short of
+#   it): a landing error proportional to the move, repeatable per unit and direction, which the
+#   next (small) move does not repeat, so a corrective saccade cannot remove it: the controller
+#   plans from the calibrated view of the state it landed in, not from where it landed. Its
+#   cause on an MG90S under the camera's load is not identified (elastic wind-up of gears and
+#   printed links held by pivot friction, or the drive cut on entering the deadband at a speed
+#   that grows with the move); -0.03 to 0 is fitted to the paper's error-vs-amplitude trend.
+# - track_sd_deg (carbon-track potentiometer: resistance not uniform along the track, so each
+#   position reads off by its own repeatable amount, independent from degree to degree):
+#   0.2-0.7 deg. Calibration absorbs it at its 5 deg nodes only; a corrective saccade lands on
+#   another degree with another error; repeats of one saccade land alike (tight repeatability).
+# - breakaway_deg (static friction of the gear train and the loaded frame: from rest a servo
+#   starts only for a change of target larger than this; once moving, the datasheet deadband
+#   holds): 0-1.5 deg, above the 0.45 deg datasheet deadband.
+# With these on, the per-move potentiometer scatter (repeatability_deg) is meant to shrink to
+# ~0.15 deg on pan and ~0.07 deg on tilt (the preloaded tilt stops at the same point of its
+# deadband each time): the paper's home and landing SDs leave room for no more.
+LOAD_EFFECT_RANGES = {
+    "preload": {"pan": (0.0, 0.0), "tilt": (0.3, 1.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "overtravel": {"pan": (0.0, 0.08), "tilt": (0.0, 0.08), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "overshoot": {"pan": (-0.03, 0.0), "tilt": (-0.03, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "track_sd_deg": {"pan": (0.2, 0.7), "tilt": (0.1, 0.35), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "breakaway_deg": {"pan": (0.0, 1.5), "tilt": (0.0, 1.5), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+}
+
+
+def motor_kind(name: str) -> str:
+    """'pan', 'tilt', 'roll' for an eye motor, 'neck' for a neck motor."""
+    return name.split("_")[1] if name.startswith(CAMERAS) else "neck"
+
+
+def per_motor(pan: float = 0.0, tilt: float = 0.0, roll: float = 0.0, neck: float = 0.0) -> tuple[float, ...]:
+    """One value per motor kind, as a per-motor tuple in MOTORS order (for BuildParams fields)."""
+    by_kind = {"pan": pan, "tilt": tilt, "roll": roll, "neck": neck}
+    return tuple(float(by_kind[motor_kind(spec.name)]) for spec in MOTORS)
+
+
 @dataclasses.dataclass(frozen=True)
 class EyeBuild:
     linkage: EyeLinkage
@@ -102,6 +153,13 @@ class BuildParams:
     deadband_deg: tuple[float, ...]  # per motor, MOTORS order
     backlash_deg: tuple[float, ...]
     repeatability_deg: tuple[float, ...]  # 1-sigma potentiometer error of each servo
+    # Load effects, per motor; zero in every build today (see LOAD_EFFECT_RANGES; switch them on
+    # with dataclasses.replace and `per_motor`, e.g. replace(build, preload=per_motor(tilt=0.7))).
+    preload: tuple[float, ...] = (0.0,) * N_MOTORS  # signed share of the play a steady load holds closed
+    overtravel: tuple[float, ...] = (0.0,) * N_MOTORS  # share of each move the frame is thrown ahead
+    overshoot: tuple[float, ...] = (0.0,) * N_MOTORS  # share of each move the shaft rests beyond its pulse
+    track_sd_deg: tuple[float, ...] = (0.0,) * N_MOTORS  # potentiometer track error, 1 sigma per degree
+    breakaway_deg: tuple[float, ...] = (0.0,) * N_MOTORS  # smallest change of target that starts a servo
 
     def __post_init__(self):
         if set(self.eyes) != set(CAMERAS):
@@ -110,6 +168,16 @@ class BuildParams:
             v = getattr(self, field)
             if len(v) != N_MOTORS or min(v) < 0:
                 raise ValueError(f"{field} needs {N_MOTORS} non-negative values, got {v}")
+        for field, lo in (("preload", -1.0), ("overtravel", 0.0), ("overshoot", -1.0)):
+            v = tuple(float(x) for x in getattr(self, field))
+            if len(v) != N_MOTORS or not all(lo <= x <= 1.0 for x in v):
+                raise ValueError(f"{field} needs {N_MOTORS} values in [{lo:g}, 1], got {getattr(self, field)}")
+            object.__setattr__(self, field, v)
+        for field in ("track_sd_deg", "breakaway_deg"):
+            v = tuple(float(x) for x in getattr(self, field))
+            if len(v) != N_MOTORS or not all(0.0 <= x <= 5.0 for x in v):
+                raise ValueError(f"{field} needs {N_MOTORS} values in [0, 5] deg, got {getattr(self, field)}")
+            object.__setattr__(self, field, v)
 
     @property
     def is_ideal(self) -> bool:
@@ -119,15 +187,26 @@ class BuildParams:
     def build_id(self) -> str:
         """Stable identifier of this unit: its name and a digest of every parameter.
 
-        A lens without distortion is left out of the digest, so builds made before lenses could
-        distort keep their ids (and their calibration files stay theirs)."""
+        A lens without distortion and load effects that are all zero are left out of the digest,
+        so builds made before these existed keep their ids (and their calibration files stay theirs)."""
         params = dataclasses.asdict(self)
         for eye in params["eyes"].values():
             if tuple(eye["distortion"]) == NO_DISTORTION:
                 del eye["distortion"]
+        for field in LOAD_EFFECT_RANGES:
+            if not any(params[field]):
+                del params[field]
         canonical = json.dumps(_plain(params), sort_keys=True)
         digest = hashlib.sha256(canonical.encode()).hexdigest()[:10]
         return f"{self.name}-{digest}"
+
+    def track_error_rad(self) -> np.ndarray:
+        """(motors, len(TRACK_GRID_DEG)) potentiometer track errors: one fixed draw per build (from its
+        name), scaled by `track_sd_deg`; zeros where that is zero."""
+        digest = hashlib.sha256(f"track:{self.name}".encode()).digest()
+        rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
+        unit = rng.normal(0.0, 1.0, (N_MOTORS, TRACK_GRID_DEG.size))
+        return np.radians(unit * np.asarray(self.track_sd_deg)[:, None])
 
     @classmethod
     def nominal(cls) -> BuildParams:
@@ -155,7 +234,7 @@ class BuildParams:
         deadband, backlash, repeat = [], [], []
         for spec in MOTORS:
             deadband.append(SERVOS[spec.servo].deadband_deg * (1 + rng.uniform(-1, 1) * DEADBAND_SPREAD))
-            kind = spec.name.split("_")[1] if spec.name.startswith(CAMERAS) else "neck"
+            kind = motor_kind(spec.name)
             backlash.append(DESIGN_BACKLASH_DEG[kind] * (1 + rng.uniform(-1, 1) * BACKLASH_SPREAD))
             repeat.append(SERVO_REPEATABILITY_DEG * (1 + rng.uniform(-1, 1) * REPEATABILITY_SPREAD))
         return cls(f"seed{int(seed)}", eyes, neck, tuple(deadband), tuple(backlash), tuple(repeat))

@@ -9,7 +9,10 @@ moves the tilt link: first-order cross-coupling terms. Roll drives an inner ring
 (linear, gain near 1).
 Neck: the two side servos push rods on levers: same direction = flexion/extension, opposite =
 side-bend (paper). Pan is direct drive.
-Backlash: a play operator on each servo output (gear and link-pin clearance).
+Backlash: a play operator on each servo output (gear and link-pin clearance). Two load effects
+move the play's edges (`ServoPlay`, both off in every build today): a steady load (gravity on
+tilt) holds part of the gap closed on one side, and the camera frame's inertia throws it ahead
+inside the gap by a share of each move.
 """
 
 from __future__ import annotations
@@ -66,6 +69,57 @@ def play(previous: np.ndarray, driver: np.ndarray, width: np.ndarray, out: np.nd
     """Backlash (play operator): the output follows the driver only when pushed by the gap's edge."""
     half = width / 2
     return np.clip(previous, driver - half, driver + half, out=out)
+
+
+class ServoPlay:
+    """The edges of each servo's play, relative to its shaft, for the tick loop: `lo`, `hi` now,
+    `next_lo`, `next_hi` for a command on its way. Arrays are updated in place (the tick loop
+    holds their addresses). The loop's play operator clips the output into [shaft + lo, shaft + hi].
+
+    width: the gap (gear and pin clearance). preload: signed share of the gap a steady load holds
+    closed (+: against the low edge, so the output rests nearer the high one), in [-1, 1]. overtravel:
+    share of each move by which the camera frame's inertia carries the output ahead of the pushing
+    edge, at most the gap that is left (it stays there: friction in the frame's pivots holds it).
+    With no preload and no overtravel the edges are -width/2 and +width/2, as plain backlash.
+    """
+
+    def __init__(self, width: np.ndarray, preload: np.ndarray | None = None, overtravel: np.ndarray | None = None):
+        self.width = np.array(width, dtype=np.float64)
+        zeros = np.zeros_like(self.width)
+        self.preload = zeros.copy() if preload is None else np.array(preload, dtype=np.float64)
+        self.overtravel = zeros.copy() if overtravel is None else np.array(overtravel, dtype=np.float64)
+        if not (np.all(np.abs(self.preload) <= 1) and np.all((self.overtravel >= 0) & (self.overtravel <= 1))):
+            raise ValueError("preload must be in [-1, 1] and overtravel in [0, 1]")
+        half = self.width / 2
+        # Bit for bit plain backlash where the effects are off: shaft + (-half) is shaft - half.
+        self.base_lo = np.where(self.preload > 0, -half + self.preload * self.width, -half)
+        self.base_hi = np.where(self.preload < 0, half + self.preload * self.width, half)
+        self.lo, self.hi = self.base_lo.copy(), self.base_hi.copy()
+        self.next_lo, self.next_hi = self.lo.copy(), self.hi.copy()
+
+    def reset(self) -> None:
+        """At rest, no move made yet: the base edges."""
+        self.lo[:], self.hi[:] = self.base_lo, self.base_hi
+        self.next_lo[:], self.next_hi[:] = self.base_lo, self.base_hi
+
+    def plan(self, old_pulse: np.ndarray, new_pulse: np.ndarray) -> None:
+        """Edges for a move from `old_pulse` to `new_pulse` into `next_lo`, `next_hi`: a servo that
+        moves has its pushing edge advanced by overtravel * |move| (within the gap); others keep theirs."""
+        self.next_lo[:], self.next_hi[:] = self.lo, self.hi
+        move = new_pulse - old_pulse
+        moved = move != 0
+        if not moved.any():
+            return
+        throw = np.minimum(self.overtravel * np.abs(move), self.base_hi - self.base_lo)
+        thrown = moved & (throw > 0)
+        np.copyto(self.next_lo, self.base_lo, where=moved)
+        np.copyto(self.next_hi, self.base_hi, where=moved)
+        np.copyto(self.next_lo, self.base_lo + throw, where=thrown & (move > 0))
+        np.copyto(self.next_hi, self.base_hi - throw, where=thrown & (move < 0))
+
+    def commit(self) -> None:
+        """The planned edges take effect now."""
+        self.lo[:], self.hi[:] = self.next_lo, self.next_hi
 
 
 @dataclasses.dataclass(frozen=True)

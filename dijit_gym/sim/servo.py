@@ -7,7 +7,8 @@ line). What MuJoCo cannot express is modelled here and in `tick_loop` (once per 
 - the command is an integer degree, sent as a PCA9685 pulse (12 bit at 60 Hz: 4.07 us a count);
 - deadband: the servo stops driving as soon as its error is inside half the deadband, so it comes
   to rest short of the target on the side it came from, and ignores changes smaller than that;
-- repeatability: the potentiometer reads the shaft with an error drawn for each new pulse.
+- repeatability: the potentiometer reads the shaft with an error drawn for each new pulse;
+- the play between shaft and camera frame (`linkage.ServoPlay`), whose edges move with each pulse.
 `SERVOS` is the project's one servo table: the hardware bridge derives its per-tick step cap
 from these no-load speeds too.
 """
@@ -17,6 +18,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+
+from dijit_gym.sim.linkage import ServoPlay
 
 PWM_HZ = 60.0  # paper: the Teensy drives the PWM servo driver at 60 Hz
 PWM_COUNTS = 4096  # PCA9685: 12-bit counter per PWM period (NXP PCA9685 datasheet)
@@ -101,6 +104,15 @@ def pulse_quantised_rad(values: np.ndarray) -> np.ndarray:
     return _PULSE_RAD_TABLE[np.asarray(values) - _TABLE_LO]
 
 
+TRACK_GRID_DEG = np.arange(-100.0, 101.0)  # where a potentiometer track's error is tabulated
+
+
+def track_reading_error(table: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
+    """Each servo's track error (rad) at its angle, linear between the tabulated degrees."""
+    deg = np.clip(np.degrees(angle_rad), TRACK_GRID_DEG[0], TRACK_GRID_DEG[-1])
+    return np.array([np.interp(d, TRACK_GRID_DEG, row) for d, row in zip(deg, table, strict=True)])
+
+
 class ServoElectronics:
     """Per-servo controller state for a bank of servos: the pulse, deadband and potentiometer.
 
@@ -110,8 +122,27 @@ class ServoElectronics:
     place (the tick loop holds their addresses). Unit-agnostic: give every angle in one unit.
     """
 
-    def __init__(self, deadband: np.ndarray, repeatability: np.ndarray, rng: np.random.Generator):
+    def __init__(
+        self,
+        deadband: np.ndarray,
+        repeatability: np.ndarray,
+        rng: np.random.Generator,
+        play: ServoPlay | None = None,
+        overshoot: np.ndarray | None = None,
+        track_error: np.ndarray | None = None,
+        breakaway: np.ndarray | None = None,
+    ):
+        """play: the output's play, whose edges follow each new pulse (default: no play).
+        overshoot: share of each move by which the shaft comes to rest beyond its pulse (default 0).
+        track_error: (servos, TRACK_POINTS) potentiometer track error at every degree of
+        TRACK_GRID_DEG, interpolated in between: a repeatable reading error of each position.
+        breakaway: from rest, a servo starts only for a change of its target larger than this
+        (static friction: the drive of a small error cannot break the gear train loose)."""
         self.half_band = np.array(deadband, dtype=np.float64) / 2
+        self.overshoot = np.zeros_like(self.half_band) if overshoot is None else np.array(overshoot, dtype=np.float64)
+        self.track_error = None if track_error is None or not np.any(track_error) else np.asarray(track_error)
+        self.breakaway = np.zeros_like(self.half_band) if breakaway is None else np.array(breakaway, dtype=np.float64)
+        self.play = play if play is not None else ServoPlay(np.zeros_like(self.half_band))
         self.repeatability = np.array(repeatability, dtype=np.float64)
         self.limit = self.half_band + 1e-12
         self.pulse = np.zeros_like(self.half_band)
@@ -125,17 +156,29 @@ class ServoElectronics:
         self.drive_target[:] = shaft
         self.pulse[:] = shaft
         self.pot_error[:] = 0.0
+        self.play.reset()
 
     def set_pulse(self, pulse_target: np.ndarray) -> None:
         """A new pulse; servos whose target changed draw a new potentiometer error."""
         self.pulse[:], self.pot_error[:] = self.plan_pulse(pulse_target)
+        self.play.commit()
 
     def plan_pulse(self, pulse_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(pulse, potentiometer error) that `set_pulse` would give, drawing the new errors now
-        but leaving the servos as they are (for a command on its way)."""
+        but leaving the servos as they are (for a command on its way). The play's edges for this
+        move are planned too (`play.next_lo`, `play.next_hi`)."""
+        self.play.plan(self.pulse, pulse_target)
         new = pulse_target != self.pulse
         pot_error = self.pot_error.copy()
         if new.any():
             draw = self.rng.normal(0.0, 1.0, new.size) * self.repeatability
+            if self.overshoot.any():  # (only then, so that builds without it keep their bits)
+                draw = draw - self.overshoot * (pulse_target - self.pulse)
+            if self.track_error is not None:
+                draw = draw + track_reading_error(self.track_error, pulse_target)
+            if self.breakaway.any():
+                # Too small a change of target to start: the servo keeps driving to where it was.
+                stuck = np.abs((pulse_target - draw) - (self.pulse - self.pot_error)) <= self.breakaway
+                draw = np.where(stuck, pulse_target - (self.pulse - self.pot_error), draw)
             np.copyto(pot_error, draw, where=new)
         return pulse_target, pot_error

@@ -30,7 +30,7 @@ from dijit_gym.head import (
 from dijit_gym.sim.build import BuildParams, make_build
 from dijit_gym.sim.imu import ImuModel
 from dijit_gym.sim.lens import LensMaps
-from dijit_gym.sim.linkage import HeadLinkage
+from dijit_gym.sim.linkage import HeadLinkage, ServoPlay
 from dijit_gym.sim.model import ModelIndex, load_model
 from dijit_gym.sim.optics import SensorModel
 from dijit_gym.sim.render import BinocularRenderer
@@ -97,8 +97,15 @@ class SimHead(Head):
         self.scene = SimScene(self, self.model, self.data, self.index)
         self._substeps = max(1, round(1.0 / TICK_HZ / self.model.opt.timestep))
         self._right_delay_ticks = round(right_eye_delay_s * TICK_HZ)
+        play = ServoPlay(np.radians(self.build.backlash_deg), self.build.preload, self.build.overtravel)
         self._electronics = ServoElectronics(
-            np.radians(self.build.deadband_deg), np.radians(self.build.repeatability_deg), np.random.default_rng(0)
+            np.radians(self.build.deadband_deg),
+            np.radians(self.build.repeatability_deg),
+            np.random.default_rng(0),
+            play,
+            np.asarray(self.build.overshoot),
+            self.build.track_error_rad(),
+            np.radians(self.build.breakaway_deg),
         )
         self._servo_out_rad = np.zeros(N_MOTORS)  # updated in place by the tick loop
         self._bank = ServoBank(
@@ -114,7 +121,10 @@ class SimHead(Head):
             shaft=self._shaft,
             shaft_vel=self.data.qvel[self._servo_dof],
             output=self._servo_out_rad,
-            backlash=np.radians(self.build.backlash_deg),
+            play_lo=play.lo,
+            play_hi=play.hi,
+            next_play_lo=play.next_lo,
+            next_play_hi=play.next_hi,
         )
         head_lo, head_hi = self.index.head_range_deg.T.copy()
         joints = JointMap(

@@ -1,5 +1,5 @@
 """The servo tick loop: each 60 Hz tick, the servo electronics set drive targets, MuJoCo steps
-the rotors for 1/60 s, backlash moves the servo outputs, and a settling test may end the run;
+the rotors for 1/60 s, the play (backlash) moves the servo outputs, and a settling test may end the run;
 after a run, the linkages turn the servo outputs into the head's joint angles.
 
 Two implementations of exactly the same arithmetic: `PythonTickLoop` (the reference, numpy)
@@ -23,7 +23,7 @@ import warnings
 import mujoco
 import numpy as np
 
-from dijit_gym.sim.linkage import HeadLinkage, play
+from dijit_gym.sim.linkage import HeadLinkage
 
 IMPLEMENTATIONS = ("auto", "c", "python")
 # The MuJoCo versions the C kernel is tested with, [low, high) as (major, minor); pyproject.toml
@@ -51,14 +51,19 @@ class ServoBank:
     shaft: np.ndarray  # view of MjData.qpos for the servo rotors
     shaft_vel: np.ndarray  # view of MjData.qvel for the servo rotors
     output: np.ndarray  # servo output after backlash (state)
-    backlash: np.ndarray  # width of each servo's backlash gap
-    # A command on its way: pulse and potentiometer error from tick `switch_at` of a run.
+    play_lo: np.ndarray  # edges of each servo's play, relative to its shaft (linkage.ServoPlay)
+    play_hi: np.ndarray
+    # A command on its way: pulse, potentiometer error and play edges from tick `switch_at` of a run.
     next_pulse: np.ndarray | None = None
     next_pot_error: np.ndarray | None = None
+    next_play_lo: np.ndarray | None = None
+    next_play_hi: np.ndarray | None = None
 
     def __post_init__(self):
         if self.next_pulse is None:
             self.next_pulse, self.next_pot_error = self.pulse.copy(), self.pot_error.copy()
+        if self.next_play_lo is None:
+            self.next_play_lo, self.next_play_hi = self.play_lo.copy(), self.play_hi.copy()
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if isinstance(value, np.ndarray) and not (value.dtype == np.float64 and value.flags.c_contiguous):
@@ -103,10 +108,12 @@ class PythonTickLoop:
             if ticks == switch_at:
                 bank.pulse[:] = bank.next_pulse
                 bank.pot_error[:] = bank.next_pot_error
+                bank.play_lo[:] = bank.next_play_lo
+                bank.play_hi[:] = bank.next_play_hi
             bank.ctrl[:] = drive_targets(bank)
             mujoco.mj_step(bank.model, bank.data, nstep=bank.substeps)
             ticks += 1
-            play(bank.output, bank.shaft, bank.backlash, out=bank.output)
+            np.clip(bank.output, bank.shaft + bank.play_lo, bank.shaft + bank.play_hi, out=bank.output)
             if settle:
                 moving = bool(np.any(np.abs(bank.shaft_vel) > tol))
                 still = 0 if (moving or ticks <= switch_at) else still + 1
@@ -125,7 +132,7 @@ class PythonTickLoop:
 
 
 _ARRAYS = ("pulse", "pot_error", "half_band", "limit", "drive_target", "ctrl", "shaft", "shaft_vel", "output")
-_ARRAYS += ("backlash", "next_pulse", "next_pot_error")
+_ARRAYS += ("play_lo", "play_hi", "next_pulse", "next_pot_error", "next_play_lo", "next_play_hi")
 
 
 class _BankStruct(ctypes.Structure):
