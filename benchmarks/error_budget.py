@@ -2,8 +2,9 @@
 
 Each variant switches servo imperfections off or on (deadband, backlash, potentiometer
 repeatability); the linkage and optics deviations stay. With `--load`, the build first gets the
-load effects of shape_targets.py's "best" variant (off in every build today), and the variants
-switch each of those off in turn. Prints JSON: mean primary and corrective error per eye.
+settings of shape_targets.py's "best" variant (load effects, off in every build today, with the
+scatter and play meant to go with them), and the variants switch the load effects off, all and
+each in turn. Prints JSON: mean primary and corrective error per eye.
 Usage: python benchmarks/error_budget.py [BUILD_SEED] [--load] (about 10 s a variant: each calibrates).
 """
 
@@ -40,9 +41,10 @@ def _plans(base: BuildParams, load: bool) -> list[tuple[str, BuildParams]]:
         keeps = [(), ("deadband_deg",), ("backlash_deg",), ("repeatability_deg",), SOURCES]
         return [("+".join(keep) or "no servo imperfections", variant(base, keep)) for keep in keeps]
     loaded = apply_settings(base, VARIANTS["best"], "best")
-    plans = [("all load effects", loaded), ("no load effects", base)]
-    plans += [(f"all but {e}", without_load_effect(loaded, e)) for e in LOAD_EFFECT_RANGES if any(getattr(loaded, e))]
-    return plans
+    on = [e for e in LOAD_EFFECT_RANGES if any(getattr(loaded, e))]
+    none = dataclasses.replace(loaded, name=f"{loaded.name}-none", **{e: (0.0,) * N_MOTORS for e in on})
+    plans = [("today's build", base), ("all load effects", loaded), ("no load effects", none)]
+    return plans + [(f"all but {e}", without_load_effect(loaded, e)) for e in on]
 
 
 def main(seed: int, load: bool = False) -> dict:

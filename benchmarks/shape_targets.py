@@ -35,36 +35,41 @@ SETTINGS = {
     "breakaway_tilt_deg": ("breakaway_deg", "tilt"),
     "repeatability_pan_deg": ("repeatability_deg", "pan"),
     "repeatability_tilt_deg": ("repeatability_deg", "tilt"),
+    "backlash_pan_deg": ("backlash_deg", "pan"),
 }
 # Named variants: settings applied on top of the build as drawn today.
+_NO_BREAKAWAY = {
+    "overshoot_pan": -0.05,
+    "overshoot_tilt": -0.05,
+    "preload_tilt": 0.7,
+    "track_pan_deg": 0.35,
+    "track_tilt_deg": 0.2,
+    "repeatability_pan_deg": 0.15,
+    "repeatability_tilt_deg": 0.07,
+    "backlash_pan_deg": 1.1,
+}
 VARIANTS = {
     "today": {},
-    # The best combination found (on build seeds 0 and 3; see the report of issue 10's servo part):
-    # moves land short by 3 % of their length, a repeatable potentiometer track error, gravity
-    # holding 70 % of the tilt play closed, and the per-move potentiometer scatter that leaves
-    # (the next twin version's draw, tilt's half of pan's).
+    # The best combination found (build seeds 0, 3, 5, 8; values within build.LOAD_EFFECT_RANGES):
+    # moves land short by a share of their length (pan more than tilt), a repeatable potentiometer
+    # track error, gravity holding 70 % of the tilt play closed, static friction that ignores
+    # changes of target below 1.8 deg from rest, and the per-move scatter and pan play the next
+    # twin version would draw with them (tilt's scatter half of pan's; pan's play the gear train's).
     "best": {
-        "overshoot_pan": -0.03,
+        "overshoot_pan": -0.07,
         "overshoot_tilt": -0.03,
         "preload_tilt": 0.7,
-        "track_pan_deg": 0.5,
-        "track_tilt_deg": 0.25,
+        "track_pan_deg": 0.25,
+        "track_tilt_deg": 0.15,
         "repeatability_pan_deg": 0.15,
         "repeatability_tilt_deg": 0.07,
+        "backlash_pan_deg": 1.0,
+        "breakaway_pan_deg": 1.8,
+        "breakaway_tilt_deg": 1.8,
     },
-    # The same with static friction that leaves one-step corrections undone.
-    "best+breakaway": {
-        "overshoot_pan": -0.03,
-        "overshoot_tilt": -0.03,
-        "preload_tilt": 0.7,
-        "track_pan_deg": 0.5,
-        "track_tilt_deg": 0.25,
-        "repeatability_pan_deg": 0.15,
-        "repeatability_tilt_deg": 0.07,
-        "breakaway_pan_deg": 1.0,
-        "breakaway_tilt_deg": 1.0,
-    },
-    # The frame's inertial overtravel in the play, with the tilt preload.
+    # Without static friction: the error-vs-amplitude trend, but corrective saccades work too well.
+    "best-no-breakaway": _NO_BREAKAWAY,
+    # The frame's inertial overtravel in the play, with the tilt preload (it lowers the error).
     "overtravel": {"overtravel_pan": 0.05, "overtravel_tilt": 0.05, "preload_tilt": 0.7},
 }
 PAPER_MEAN = {"left": 1.17, "right": 1.14}
@@ -112,6 +117,12 @@ def eye_statistics(report: dict, naive: dict, cam: str) -> dict:
         out[key] = _stat(repeat[key], 0.5 * paper, 2.0 * paper)
     out["naive_over_homography"] = _stat(naive["eyes"][cam]["primary"]["mean_deg"] / mean, 2.0, None)
     out["max_deg"] = {"value": round(primary["max_deg"], 3)}
+    # Not a target, a diagnosis: the trials that got a corrective saccade, before and after it.
+    corrected = [r[cam] for r in report["records"] if r[cam].get("corrected")]
+    out["corrected_share"] = {"value": round(len(corrected) / max(1, len(report["records"])), 4)}
+    for key, field in (("corrected_primary_mean_deg", "primary_deg"), ("corrected_after_mean_deg", "corrective_deg")):
+        values = [r[field] for r in corrected]
+        out[key] = {"value": round(sum(values) / len(values), 4) if values else float("nan")}
     return out
 
 

@@ -147,6 +147,11 @@ def test_track_error_is_repeatable_per_position_and_differs_between_positions():
     assert shift[0, 10] == pytest.approx(shift[20, 10], abs=0.02)  # the same position, the same error
     assert np.ptp([shift[0, 10], shift[0, 11], shift[0, 12]]) > 0.1  # another degree, another error
     plain.close(), tracked.close()
+    # One unit's potentiometers: a variant under another name keeps them; another unit has others.
+    on = tracked.build
+    assert np.array_equal(on.track_error_rad(), dataclasses.replace(on, name="renamed").track_error_rad())
+    other = dataclasses.replace(BuildParams.from_seed(1), track_sd_deg=on.track_sd_deg)
+    assert not np.array_equal(on.track_error_rad(), other.track_error_rad())
 
 
 def test_breakaway_ignores_small_changes_from_rest_until_they_add_up():

@@ -99,23 +99,26 @@ STRONGEST_DISTORTIONS = tuple(
 #   plans from the calibrated view of the state it landed in, not from where it landed. Its
 #   cause on an MG90S under the camera's load is not identified (elastic wind-up of gears and
 #   printed links held by pivot friction, or the drive cut on entering the deadband at a speed
-#   that grows with the move); -0.03 to 0 is fitted to the paper's error-vs-amplitude trend.
+#   that grows with the move); -0.08 to 0 is fitted to the paper's error-vs-amplitude trend.
 # - track_sd_deg (carbon-track potentiometer: resistance not uniform along the track, so each
 #   position reads off by its own repeatable amount, independent from degree to degree):
-#   0.2-0.7 deg. Calibration absorbs it at its 5 deg nodes only; a corrective saccade lands on
+#   0.15-0.5 deg. Calibration absorbs it at its 5 deg nodes only; a corrective saccade lands on
 #   another degree with another error; repeats of one saccade land alike (tight repeatability).
 # - breakaway_deg (static friction of the gear train and the loaded frame: from rest a servo
 #   starts only for a change of target larger than this; once moving, the datasheet deadband
-#   holds): 0-1.5 deg, above the 0.45 deg datasheet deadband.
+#   holds): 0-2 deg, above the 0.45 deg datasheet deadband (a one- or two-step corrective
+#   saccade then often does not move the servo at all).
 # With these on, the per-move potentiometer scatter (repeatability_deg) is meant to shrink to
 # ~0.15 deg on pan and ~0.07 deg on tilt (the preloaded tilt stops at the same point of its
-# deadband each time): the paper's home and landing SDs leave room for no more.
+# deadband each time), and pan's play to ~1 deg (the MG90S gear train's; the 1.8 deg of
+# DESIGN_BACKLASH_DEG stood in for the pan/tilt asymmetry that the tilt preload now gives): the
+# paper's home and landing SDs leave room for no more.
 LOAD_EFFECT_RANGES = {
     "preload": {"pan": (0.0, 0.0), "tilt": (0.3, 1.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overtravel": {"pan": (0.0, 0.08), "tilt": (0.0, 0.08), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "overshoot": {"pan": (-0.03, 0.0), "tilt": (-0.03, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "track_sd_deg": {"pan": (0.2, 0.7), "tilt": (0.1, 0.35), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "breakaway_deg": {"pan": (0.0, 1.5), "tilt": (0.0, 1.5), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "overshoot": {"pan": (-0.08, 0.0), "tilt": (-0.05, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "track_sd_deg": {"pan": (0.15, 0.5), "tilt": (0.1, 0.3), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "breakaway_deg": {"pan": (0.0, 2.0), "tilt": (0.0, 2.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
 }
 
 
@@ -201,12 +204,16 @@ class BuildParams:
         return f"{self.name}-{digest}"
 
     def track_error_rad(self) -> np.ndarray:
-        """(motors, len(TRACK_GRID_DEG)) potentiometer track errors: one fixed draw per build (from its
-        name), scaled by `track_sd_deg`; zeros where that is zero."""
-        digest = hashlib.sha256(f"track:{self.name}".encode()).digest()
+        """(motors, len(TRACK_GRID_DEG)) potentiometer track errors, scaled by `track_sd_deg` (zeros
+        where that is zero): one fixed draw per unit, from a digest of its linkages and optics, so
+        variants of one unit that change only servo settings keep its potentiometers."""
+        if not any(self.track_sd_deg):
+            return np.zeros((N_MOTORS, TRACK_GRID_DEG.size))
+        unit = {"eyes": dataclasses.asdict(self)["eyes"], "neck": dataclasses.asdict(self.neck)}
+        digest = hashlib.sha256(("track:" + json.dumps(_plain(unit), sort_keys=True)).encode()).digest()
         rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
-        unit = rng.normal(0.0, 1.0, (N_MOTORS, TRACK_GRID_DEG.size))
-        return np.radians(unit * np.asarray(self.track_sd_deg)[:, None])
+        draw = rng.normal(0.0, 1.0, (N_MOTORS, TRACK_GRID_DEG.size))
+        return np.radians(draw * np.asarray(self.track_sd_deg)[:, None])
 
     @classmethod
     def nominal(cls) -> BuildParams:
