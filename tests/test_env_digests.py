@@ -1,0 +1,143 @@
+"""Seeded episodes of every registered env, held bit for bit against digests recorded before the
+env was split into head + task + observation mode + action mapping.
+
+Each case runs seeded episodes with actions from a seeded generator and hashes, step by step,
+the observations (every key, raw bytes), reward, terminated, truncated and every number, flag
+and string in info (nested dicts included). The digests below were recorded on this repository
+at commit 12dbb78 (the env before its refactor onto `dijit_gym.tasks`), MuJoCo 4.1.0 on x86-64, by
+running `python tests/test_env_digests.py`, which prints the table. They belong to the twin
+version named below: when the twin's behaviour changes on purpose (and TWIN_VERSION with it),
+re-record them the same way; when they change for any other reason, the env's behaviour changed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import dijit_gym  # noqa: F401  (registers the ids)
+from dijit_gym.sim import TWIN_VERSION
+
+SMALL = {"image_size": (64, 48), "obs_image_size": (16, 16)}
+
+# name: (env id, make kwargs, episodes as (reset seed or None, reset options or None))
+CASES = {
+    "fixation_features": (
+        "Dijit/Fixation-v0",
+        {},
+        [(0, None), (None, None), (None, None), (None, {"start": "previous"}), (7, None), (None, None)],
+    ),
+    "fixation_targets": (
+        "Dijit/Fixation-v0",
+        {"build": 2},
+        [
+            (3, {"target": {"amplitude_deg": 12.0, "direction_deg": 45.0}}),
+            (None, {"start": "previous", "target": {"depth_m": 1.5}}),
+            (None, {"start": "home", "target": {"position": (0.05, 1.0, 0.02)}}),
+            (None, {"target": {"amplitude_deg": 0.5}}),
+        ],
+    ),
+    "fixation_always": ("Dijit/Fixation-v0", {"corrective": "always"}, [(1, None), (None, None), (None, None)]),
+    "fixation_never": ("Dijit/Fixation-v0", {"corrective": "never"}, [(1, None), (None, None)]),
+    "fixation_nominal_threshold": (
+        "Dijit/Fixation-v0",
+        {"build": "nominal", "corrective_threshold_deg": 5.0},
+        [(4, None), (None, None), (None, None)],
+    ),
+    "fixation_neck_absolute": (
+        "Dijit/Fixation-v0",
+        {"neck": True, "action_mode": "absolute", "max_delta_deg": 12.0},
+        [(5, None), (None, {"start": "previous"})],
+    ),
+    "fixation_pixels": ("Dijit/Fixation-v0", {"obs_mode": "pixels", **SMALL}, [(0, None), (None, None)]),
+    "fixation_both": ("Dijit/Fixation-v0", {"obs_mode": "both", **SMALL}, [(2, None)]),
+    "frames_features": ("Dijit/FixationFrames-v0", {}, [(0, None), (None, {"start": "previous"})]),
+    "frames_pixels": ("Dijit/FixationFrames-v0", {"obs_mode": "pixels", **SMALL}, [(1, None)]),
+    "head_both": ("Dijit/Head-v0", SMALL, [(0, None), (None, None)]),
+}
+MAX_STEPS = {"Dijit/FixationFrames-v0": 60, "Dijit/Head-v0": 12}  # saccade envs end by themselves
+
+RECORDED_TWIN_VERSION = 0
+DIGESTS = {
+    "fixation_always": "99b25f5f5621f0ee1e10e1dadf154fc6c417ced731209b5d465c6c28773e955a",
+    "fixation_both": "71fd89a3f689d0b284c33c1353238e1b52d63b8b6720c4981fc13b99a383859a",
+    "fixation_features": "f5255a2048317753cbdf1c4907f612ad6b2b3c2a3da976c8a870ec635d354928",
+    "fixation_neck_absolute": "deb9e0db77cf60ba6044b831983ea895028dc1957d39543916fb863660b053be",
+    "fixation_never": "4085c015ef252d7af6f0c01cae94738207a44dd52d8590097d728835fce1f9fd",
+    "fixation_nominal_threshold": "f03d380ae3d6863ec616161576b6bdcb5a64e32edae4d23637fb581be584d3e0",
+    "fixation_pixels": "2fa28c36160d5104202dbe85852fcf36403802142669b63560470102a9411eb9",
+    "fixation_targets": "353a6781e537853eb6c170aa2e3dd3e94d42e319eda51d95dcbc2364ecd0eabf",
+    "frames_features": "04dc9123e3672898b0ade246b63f69c6a427e99e7605e39b4fc7776f4456df2c",
+    "frames_pixels": "121cfde593f7acf9962eb28907992fba0b6cf9f523f5f37513838df95e16dc32",
+    "head_both": "8243b7387ccd53bcf54c6f34201da8c05240ec0af24e58ff6119f7e9693f48ff",
+}
+
+
+def _feed(h, value) -> None:
+    """Hash `value` unambiguously: type tags, sorted dict keys, raw array bytes."""
+    if isinstance(value, dict):
+        h.update(b"{")
+        for key in sorted(value):
+            h.update(str(key).encode() + b":")
+            _feed(h, value[key])
+        h.update(b"}")
+    elif isinstance(value, (bool, np.bool_)):
+        h.update(b"b1" if value else b"b0")
+    elif isinstance(value, (int, np.integer)):
+        h.update(b"i" + str(int(value)).encode())
+    elif isinstance(value, (float, np.floating)):
+        h.update(b"f" + struct.pack("<d", float(value)))
+    elif isinstance(value, str):
+        h.update(b"s" + value.encode() + b"\0")
+    elif isinstance(value, (np.ndarray, list, tuple)):
+        arr = np.asarray(value)
+        h.update(f"a{arr.dtype.str}{arr.shape}".encode() + np.ascontiguousarray(arr).tobytes())
+    elif value is None:
+        h.update(b"n")
+    else:
+        raise TypeError(f"no digest for {type(value).__name__}")
+
+
+def _action(space, rng):
+    if isinstance(space, gym.spaces.Dict):
+        return {key: rng.uniform(-1, 1, sub.shape).astype(np.float32) for key, sub in space.spaces.items()}
+    return rng.uniform(-1, 1, space.shape).astype(np.float32)
+
+
+def digest(name: str) -> str:
+    env_id, kwargs, episodes = CASES[name]
+    env = gym.make(env_id, **kwargs)
+    rng = np.random.default_rng(sum(map(ord, name)))
+    h = hashlib.sha256()
+    try:
+        for seed, options in episodes:
+            obs, info = env.reset(seed=seed, options=options)
+            _feed(h, {"obs": obs, "info": info})
+            for _ in range(MAX_STEPS.get(env_id, 10)):
+                obs, reward, terminated, truncated, info = env.step(_action(env.action_space, rng))
+                _feed(h, {"obs": obs, "r": reward, "term": terminated, "trunc": truncated, "info": info})
+                if terminated or truncated:
+                    break
+    finally:
+        env.close()
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_seeded_episodes_match_the_recorded_digests(name):
+    assert TWIN_VERSION == RECORDED_TWIN_VERSION, (
+        f"the digests were recorded on twin version {RECORDED_TWIN_VERSION}, this is {TWIN_VERSION}: "
+        "re-record them (python tests/test_env_digests.py) and say so in the commit"
+    )
+    assert digest(name) == DIGESTS[name]
+
+
+if __name__ == "__main__":
+    print("DIGESTS = {")
+    for case in sorted(CASES):
+        print(f'    "{case}": "{digest(case)}",')
+    print("}")
