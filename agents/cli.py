@@ -1,6 +1,6 @@
 """`dijit train`: train a PPO fixation agent (features or pixels) and, optionally, score it.
 
-Listed in `dijit_gym.cli.COMMAND_MODULES`. Trains in the simulator only (hardware backends are
+Registered as a `dijit_gym.commands` entry point (pyproject.toml). Trains in the simulator only (hardware backends are
 refused by `AgentConfig`); the torch device and the run folder are checked before anything is made.
 """
 

@@ -135,6 +135,13 @@ def load_policy(path: str | os.PathLike, env=None, *, device: str = "cpu") -> Tr
     return TrainedAgentPolicy(model, config, normalizer, summary)
 
 
+def ppo_policy(env, path: str | None, **_) -> TrainedAgentPolicy:
+    """The `ppo:PATH` entry point of `dijit_gym.policies` (pyproject.toml): `load_policy(path, env)`."""
+    if not path:
+        raise ValueError("--policy ppo:PATH needs the path of a trained agent, e.g. ppo:runs/agent.zip")
+    return load_policy(path, env)
+
+
 def check_twin_version(config_path: Path, summary: dict, env) -> None:
     """AgentFileError when the agent was trained on another twin version than `env`'s simulated head."""
     from dijit_gym.sim import twin_version_of

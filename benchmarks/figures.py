@@ -45,7 +45,7 @@ DEFAULT_OUT = HERE / "results" / "figures.json"
 CONTROLLER_BUILDS = (0, 1, 2, 100, 101, 102)
 HELD_OUT_BUILDS = (100, 101, 102)
 PPO_SEEDS = (0, 1, 2)
-PPO_TIMESTEPS = 100_000  # the demo's budget (dijit_gym/commands/demo.py)
+PPO_TIMESTEPS = 100_000  # the demo's budget (agents/demo.py)
 EYES = ("left", "right")
 
 # name pattern -> (low, high). A "*" matches one path component. Every recorded figure whose

@@ -1,8 +1,8 @@
-"""`dijit` command line. Each subcommand lives beside the code it drives; `COMMAND_MODULES` below
-lists them.
+"""`dijit` command line. Each subcommand lives beside the code it drives and registers itself as a
+`dijit_gym.commands` entry point (pyproject.toml): `NAME = "module:register"`.
 
-A command module exposes `register(subparsers)`, which adds its parser and sets `func` to a
-callable taking the parsed args and returning an exit code. `run_command` is the one boundary
+`register(subparsers)` adds the parser NAME and sets `func` to a callable taking the parsed args
+and returning an exit code. `run_command` is the one boundary
 where expected errors (bad input, unwritable or unreadable paths, a failed calibration, a lost
 link) become one line on stderr and exit code 2; `DIJIT_TRACEBACK=1` shows the traceback instead.
 """
@@ -10,20 +10,11 @@ link) become one line on stderr and exit code 2; `DIJIT_TRACEBACK=1` shows the t
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import sys
 
-# Each imports its heavy dependencies inside its `func`, so `dijit --help` stays quick.
-COMMAND_MODULES = (
-    "dijit_gym.commands.render",
-    "dijit_gym.commands.bench",
-    "dijit_gym.commands.demo",
-    "baselines.homography.cli",
-    "dijit_gym.evaluation.cli",
-    "agents.cli",
-    "hw_bridge.cli",
-)
+from dijit_gym import registry
+
 # What a command may raise for bad input or a failed device/file: the project's errors derive from
 # these (OutputPathError, CalibrationFileError, AgentFileError, ProtocolError: ValueError;
 # CalibrationError, CameraError, HeadNotConnectedError, DeviceNackError: RuntimeError;
@@ -37,8 +28,13 @@ def build_parser() -> argparse.ArgumentParser:
         prog="dijit", description="DIJIT robotic head: simulate, calibrate, evaluate, train."
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    commands = registry.registered(registry.COMMANDS)
+    if not commands:
+        print(f"dijit: error: {registry.missing_error(registry.COMMANDS, 'command')}", file=sys.stderr)
+        raise SystemExit(2)
+    # Each command module imports its heavy dependencies inside its `func`, so `dijit --help` stays quick.
+    for ep in commands.values():
+        registry.load(ep, "command")(sub)
     return parser
 
 

@@ -77,9 +77,9 @@ another with the same kwargs, and give vector envs factories (`gym.make_vec`, `S
 | `lost_target_error_deg` | 25.0 | error charged for a lost target on the real head; finite, > 0 |
 | `target_wait_s` | 30.0 | real head: how long reset waits for the marker to be seen; finite, > 0 |
 | `settle_max_ticks` | 90 | longest wait for a saccade to settle; an integer >= 2 |
-| `backend` | "mujoco" | "mujoco" or "hardware" |
+| `backend` | "mujoco" | "mujoco" or "hardware" (the `dijit_gym.backends` entry points) |
 | `port` | None | serial port of the real head (backend="hardware") |
-| `hardware_kwargs` | None | a dict passed to `hw_bridge.open_hardware_head` |
+| `hardware_kwargs` | None | a dict passed to `hw_bridge.open_hardware_head` (backend="hardware") |
 | `head_kwargs` | None | a dict passed to `SimHead` (noise, detector, delays) |
 | `optics` | None | OpticalSettings for both cameras, or {camera: OpticalSettings} |
 | `render_mode` | None | "rgb_array": both eyes side by side |
@@ -97,9 +97,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from dijit_gym.camera_model import SENSOR_PIXELS, PixelError, angle_from_center
+from dijit_gym.camera_model import PixelError, angle_from_center
 from dijit_gym.envs import observations as obs_lib
 from dijit_gym.envs.actions import ACTION_MODES, MotorActionMapping, check_max_delta_deg
+from dijit_gym.envs.backends import backend_names, get_backend
 from dijit_gym.envs.targets import (
     PAPER_START_HOME_PROB,
     TargetDistribution,
@@ -130,7 +131,6 @@ from dijit_gym.head import (
 TASKS = ("fixation", "none")
 CONTROLS = ("saccade", "frame")
 CORRECTIVE = ("if_needed", "always", "never")
-BACKENDS = ("mujoco", "hardware")
 FIXATION_MOTORS = ("left_pan", "left_tilt", "right_pan", "right_tilt")
 NECK_MOTORS = ("neck_pan", "neck_left", "neck_right")
 
@@ -178,7 +178,7 @@ class DijitEnv(gym.Env):
         check_choice("obs_mode", obs_mode, obs_lib.OBS_MODES)
         check_choice("action_mode", action_mode, ACTION_MODES)
         check_choice("corrective", corrective, CORRECTIVE)
-        check_choice("backend", backend, BACKENDS)
+        check_choice("backend", backend, backend_names())
         if render_mode is not None:
             check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
         max_delta_deg = check_max_delta_deg(max_delta_deg)
@@ -188,7 +188,7 @@ class DijitEnv(gym.Env):
         self.start_home_prob = check_real("start_home_prob", start_home_prob, 0.0, 1.0)
         self.settle_max_ticks = check_int("settle_max_ticks", settle_max_ticks, 2)
         self.target_wait_s = check_real("target_wait_s", target_wait_s, 0.0, lo_open=True)
-        image_size = check_image_size(image_size, "image_size", SENSOR_PIXELS if backend == "hardware" else (1280, 960))
+        image_size = check_image_size(image_size, "image_size", get_backend(backend).max_image_size)
         self.obs_image_size = check_image_size(obs_image_size, "obs_image_size")
         self.targets = TargetDistribution(depth_m=check_depth_range(target_depth_m))
         hardware_kwargs = check_optional_dict("hardware_kwargs", hardware_kwargs)
@@ -478,14 +478,6 @@ class DijitEnv(gym.Env):
 
 
 def _open_head(backend, build, image_size, port, hardware_kwargs, head_kwargs) -> Head:
-    if backend == "mujoco":
-        if port is not None or hardware_kwargs:
-            raise ValueError("port and hardware_kwargs are for backend='hardware'")
-        from dijit_gym.sim.sim_head import SimHead
-
-        return SimHead(build=build, image_size=tuple(image_size), **(head_kwargs or {}))
-    if port is None:
-        raise ValueError("backend='hardware' needs port= (the head's serial device, e.g. /dev/ttyACM0)")
-    from hw_bridge import open_hardware_head
-
-    return open_hardware_head(port=port, image_size=tuple(image_size), **(hardware_kwargs or {}))
+    return get_backend(backend).open(
+        build=build, image_size=image_size, port=port, hardware_kwargs=hardware_kwargs, head_kwargs=head_kwargs
+    )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from dijit_gym.evaluation.policies import POLICY_NAMES
+from dijit_gym.evaluation.policies import policy_names
 
 CLI_CAMERAS = ("twin", "opencv", "ids")
 
@@ -101,7 +101,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--policy",
         default="homography",
-        metavar="|".join(POLICY_NAMES),
+        metavar="|".join(policy_names()),
         help="homography (calibrates the build first if needed), naive, random, or ppo:PATH",
     )
     add_build_arguments(p)
