@@ -1,11 +1,12 @@
 """Seeded episodes of every registered env, held bit for bit against digests recorded before the
 env was split into head + task + observation mode + action mapping.
 
-Each case runs seeded episodes with actions from a seeded generator and hashes, step by step,
-the observations (every key, raw bytes), reward, terminated, truncated and every number, flag
-and string in info (nested dicts included). The digests below were recorded on this repository
-at commit 12dbb78 (the env before its refactor onto `dijit_gym.tasks`), MuJoCo 4.1.0 on x86-64, by
-running `python tests/test_env_digests.py`, which prints the table. They belong to the twin
+Each case runs seeded episodes with actions from a seeded generator (or a fixed script) and
+hashes, step by step, the observations (every key, raw bytes), reward, terminated, truncated and
+every number, flag and string in info (nested dicts included). The digests below were recorded on this repository
+at commit 23a46a3 (the env before its refactor onto `dijit_gym.tasks`; `git archive 23a46a3` into
+a scratch folder, this file copied in), MuJoCo 4.1.0 on x86-64, by running
+`python tests/test_env_digests.py` there, which prints the table. They belong to the twin
 version named below: when the twin's behaviour changes on purpose (and TWIN_VERSION with it),
 re-record them the same way; when they change for any other reason, the env's behaviour changed.
 """
@@ -58,7 +59,16 @@ CASES = {
     "frames_features": ("Dijit/FixationFrames-v0", {}, [(0, None), (None, {"start": "previous"})]),
     "frames_pixels": ("Dijit/FixationFrames-v0", {"obs_mode": "pixels", **SMALL}, [(1, None)]),
     "head_both": ("Dijit/Head-v0", SMALL, [(0, None), (None, None)]),
+    # scripted: the left eye stays near a small target, the right one leaves it, so the corrective
+    # saccade holds the left eye (corrective="if_needed")
+    "fixation_hold_one_eye": (
+        "Dijit/Fixation-v0",
+        {"build": "nominal", "corrective_threshold_deg": 5.0},
+        [(6, {"start": "home", "target": {"amplitude_deg": 2.0}})] * 2 + [(None, {"target": {"amplitude_deg": 3.0}})],
+    ),
 }
+# fixed action sequences (cycled) where random ones would not reach a branch
+SCRIPTED = {"fixation_hold_one_eye": [(0.0, 0.0, 0.6, 0.6), (0.4, -0.4, -0.2, 0.3)]}
 MAX_STEPS = {"Dijit/FixationFrames-v0": 60, "Dijit/Head-v0": 12}  # saccade envs end by themselves
 
 RECORDED_TWIN_VERSION = 0
@@ -66,6 +76,7 @@ DIGESTS = {
     "fixation_always": "99b25f5f5621f0ee1e10e1dadf154fc6c417ced731209b5d465c6c28773e955a",
     "fixation_both": "71fd89a3f689d0b284c33c1353238e1b52d63b8b6720c4981fc13b99a383859a",
     "fixation_features": "f5255a2048317753cbdf1c4907f612ad6b2b3c2a3da976c8a870ec635d354928",
+    "fixation_hold_one_eye": "414226584ce9724f56eae79507d7ba0c74b61ef64ab069185c6b7f53c21bc695",
     "fixation_neck_absolute": "deb9e0db77cf60ba6044b831983ea895028dc1957d39543916fb863660b053be",
     "fixation_never": "4085c015ef252d7af6f0c01cae94738207a44dd52d8590097d728835fce1f9fd",
     "fixation_nominal_threshold": "f03d380ae3d6863ec616161576b6bdcb5a64e32edae4d23637fb581be584d3e0",
@@ -117,8 +128,10 @@ def digest(name: str) -> str:
         for seed, options in episodes:
             obs, info = env.reset(seed=seed, options=options)
             _feed(h, {"obs": obs, "info": info})
-            for _ in range(MAX_STEPS.get(env_id, 10)):
-                obs, reward, terminated, truncated, info = env.step(_action(env.action_space, rng))
+            for i in range(MAX_STEPS.get(env_id, 10)):
+                script = SCRIPTED.get(name)
+                action = np.float32(script[i % len(script)]) if script else _action(env.action_space, rng)
+                obs, reward, terminated, truncated, info = env.step(action)
                 _feed(h, {"obs": obs, "r": reward, "term": terminated, "trunc": truncated, "info": info})
                 if terminated or truncated:
                     break
