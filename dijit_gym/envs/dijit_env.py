@@ -7,6 +7,10 @@
 | `Dijit/FixationFrames-v0` | the same, frame by frame | `frame` (60 Hz) | eye pan/tilt | minus the error each tick |
 | `Dijit/Head-v0` | none: a base for your own tasks | `frame` | all 9 motors + optics | 0 |
 
+The env composes a head (`backend`), a task (`dijit_gym.tasks`: target placement, detections,
+reward, termination, info), an observation mode and an action mapping; `task="none"` is the
+task that does nothing (`dijit_gym.tasks.base.NoTask`).
+
 ## Action space (fixation)
 `Box(-1, 1, (n,), float32)` over `motors` (default: left_pan, left_tilt, right_pan, right_tilt;
 `neck=True` adds neck_pan, neck_left, neck_right). `action_mode="relative"`: -1..1 is
@@ -90,24 +94,16 @@ another with the same kwargs, and give vector envs factories (`gym.make_vec`, `S
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from dijit_gym.camera_model import PixelError, angle_from_center
 from dijit_gym.envs import observations as obs_lib
 from dijit_gym.envs.actions import ACTION_MODES, MotorActionMapping, check_max_delta_deg
 from dijit_gym.envs.backends import backend_names, get_backend
-from dijit_gym.envs.targets import (
-    PAPER_START_HOME_PROB,
-    TargetDistribution,
-    gaze_basis,
-    head_frame_angles,
-    rotate_towards,
-)
+from dijit_gym.envs.targets import PAPER_START_HOME_PROB, TargetDistribution
 from dijit_gym.envs.validation import (
     check_bool,
     check_box_action,
@@ -121,18 +117,16 @@ from dijit_gym.envs.validation import (
 from dijit_gym.head import (
     CAMERAS,
     MOTOR_INDEX,
-    PAN_TILT,
     Head,
     OpticalSettings,
     as_optics_mapping,
     check_image_size,
 )
+from dijit_gym.tasks import TASKS, FixationTask, Task, simulation_of
+from dijit_gym.tasks.base import NoTask
 
-TASKS = ("fixation", "none")
 CONTROLS = ("saccade", "frame")
 CORRECTIVE = ("if_needed", "always", "never")
-FIXATION_MOTORS = ("left_pan", "left_tilt", "right_pan", "right_tilt")
-NECK_MOTORS = ("neck_pan", "neck_left", "neck_right")
 
 
 class EnvClosedError(RuntimeError):
@@ -144,6 +138,8 @@ class ResetNeededError(RuntimeError):
 
 
 class DijitEnv(gym.Env):
+    """Head + task (`dijit_gym.tasks`) + observation mode + action mapping; see the module docstring."""
+
     metadata = {"render_modes": ["rgb_array"], "render_fps": 60}
 
     def __init__(
@@ -199,6 +195,16 @@ class DijitEnv(gym.Env):
                 raise ValueError("give either build or build_seed, not both")
             build = build_seed
         self.task, self.control, self.obs_mode, self.corrective = task, control, obs_mode, corrective
+        self.task_model: Task = _make_task(
+            task,
+            control=control,
+            neck=neck,
+            corrective=corrective,
+            corrective_threshold_deg=self.corrective_threshold_deg,
+            lost_target_error_deg=self.lost_target_error_deg,
+            targets=self.targets,
+            target_wait_s=self.target_wait_s,
+        )
         self.render_mode = render_mode
         self._closed = False
         self._needs_reset = "call reset() before step()"
@@ -207,30 +213,31 @@ class DijitEnv(gym.Env):
         for cam, settings in optics.items():
             self.head.set_optics(cam, settings)
 
-        if task == "fixation":
-            names = FIXATION_MOTORS + (NECK_MOTORS if neck else ())
-            self.action_mapping = MotorActionMapping(tuple(MOTOR_INDEX[n] for n in names), action_mode, max_delta_deg)
-            self.action_space = spaces.Box(-1.0, 1.0, (len(names),), np.float32)
-        else:
-            self.action_mapping = MotorActionMapping(tuple(range(9)), "absolute", max_delta_deg)
+        motors = tuple(MOTOR_INDEX[n] for n in self.task_model.motors)
+        if self.task_model.drives_optics:  # every motor, absolute, and both cameras' optics
+            self.action_mapping = MotorActionMapping(motors, "absolute", max_delta_deg)
             self.action_space = spaces.Dict(
                 {
-                    "motors": spaces.Box(-1.0, 1.0, (9,), np.float32),
+                    "motors": spaces.Box(-1.0, 1.0, (len(motors),), np.float32),
                     "optics": spaces.Box(-1.0, 1.0, (2, 6), np.float32),
                 }
             )
+        else:
+            self.action_mapping = MotorActionMapping(motors, action_mode, max_delta_deg)
+            self.action_space = spaces.Box(-1.0, 1.0, (len(motors),), np.float32)
         self.observation_space = obs_lib.observation_space(obs_mode, self.head.image_size, self.obs_image_size)
+        extras = self.task_model.observation_extras_space()
+        if extras:
+            self.observation_space = spaces.Dict({**self.observation_space.spaces, **extras})
         self._episode_step = 0
-        self._primary_error: dict[str, float] = {}
-        self._amplitude: dict[str, float] = {}
 
     # ---- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._check_open()
         options = check_reset_options(options)
-        if options.get("target") is not None and self._sim() is None:
+        if options.get("target") is not None and simulation_of(self.head) is None:
             raise ValueError("reset option 'target' needs the simulation; on the real head the experimenter places it")
-        if options.get("target") is not None and self.task != "fixation":
+        if options.get("target") is not None and not self.task_model.takes_target_option:
             raise ValueError("reset option 'target' is for task='fixation'")
         super().reset(seed=seed)
         self._needs_reset = "the last reset() failed; call reset() again before step()"
@@ -243,19 +250,10 @@ class DijitEnv(gym.Env):
             start = "home" if fresh or self.np_random.random() < self.start_home_prob else "previous"
         if start == "home":
             self.head.home()
-        self._start = start
         self._episode_step = 0
-        if self.task == "fixation":
-            self._place_target(options.get("target"))
-            start = self._start
-        pixels = self.head.locate_target() if self.task == "fixation" else {}
-        self._amplitude = (
-            {cam: self._error_of(cam, pixels.get(cam))[0].total_deg for cam in CAMERAS}
-            if self.task == "fixation"
-            else {}
-        )
+        start, pixels, task_info = self.task_model.reset(self.head, self.np_random, options.get("target"), start)
         obs = self._observe(pixels)
-        info = {"start": start, "amplitude_deg": dict(self._amplitude)}
+        info = {"start": start, **task_info}
         self._needs_reset = None
         return obs, info
 
@@ -263,45 +261,27 @@ class DijitEnv(gym.Env):
         self._check_open()
         if self._needs_reset:
             raise ResetNeededError(self._needs_reset)
-        if self.task == "none":
-            return self._step_free(action)
-        action, clipped = check_box_action(action, self.action_space)
         current = self.head.state.motor_command
-        values = self.action_mapping.to_motor_values(action, current)
-        saccade_index = self._episode_step
-        if self.control == "saccade" and saccade_index == 1 and self.corrective == "if_needed":
-            for cam in CAMERAS:  # an eye already on target holds still
-                if self._primary_error.get(cam, np.inf) <= self.corrective_threshold_deg:
-                    values[list(PAN_TILT[cam])] = current[list(PAN_TILT[cam])]
+        if self.task_model.drives_optics:
+            values, optics, clipped = self._free_head_action(action, current)
+            for cam, row in zip(CAMERAS, optics):
+                self.head.set_optics(cam, obs_lib.optics_from_action(row))
+        else:
+            action, clipped = check_box_action(action, self.action_space)
+            values = self.action_mapping.to_motor_values(action, current)
+        step = self._episode_step
+        values = self.task_model.adjust_command(values, current, step)
         if self.control == "saccade":
             self.head.move(values, max_ticks=self.settle_max_ticks)
         else:
             self.head.send_motor_command(values)
             self.head.tick()
         self._episode_step += 1
-        pixels = self.head.locate_target()
-        info = {
-            "saccade_index": saccade_index,
-            "start": self._start,
-            "action_clipped": clipped,
-            "motor_values": values.copy(),
-        }
-        errors = {}
-        for cam in CAMERAS:
-            err, lost = self._error_of(cam, pixels.get(cam))
-            errors[cam] = err.total_deg
-            info[f"{cam}_error_deg"] = err.total_deg
-            info[f"{cam}_error_h_deg"] = err.horizontal_deg
-            info[f"{cam}_error_v_deg"] = err.vertical_deg
-            info[f"{cam}_amplitude_deg"] = self._amplitude[cam]
-            info[f"{cam}_target_lost"] = lost
-        info["reward_terms"] = {f"{cam}_error": -errors[cam] / 2 for cam in CAMERAS}
-        reward = float(sum(info["reward_terms"].values()))
-        terminated = self._terminated(errors)
+        pixels = self.task_model.detect(self.head)
+        reward, terminated, task_info = self.task_model.score(self.head, pixels, step)
+        info = {"action_clipped": clipped, "motor_values": values.copy(), **task_info}
         if terminated:
             self._needs_reset = "the episode has ended (terminated=True); call reset() before step()"
-        if saccade_index == 0:
-            self._primary_error = errors
         info["ground_truth"] = self._ground_truth()
         return self._observe(pixels), reward, terminated, False, info
 
@@ -336,113 +316,6 @@ class DijitEnv(gym.Env):
         if self._closed:
             raise EnvClosedError("this DijitEnv was closed; make a new one to go on")
 
-    def _terminated(self, errors: dict[str, float]) -> bool:
-        if self.control == "frame":
-            return False
-        if self._episode_step >= 2 or self.corrective == "never":
-            return True
-        if self.corrective == "if_needed":
-            return all(e <= self.corrective_threshold_deg for e in errors.values())
-        return False
-
-    def _error_of(self, cam: str, pixel):
-        """The paper's error for one eye; a lost target is charged its true angle when known."""
-        lost = pixel is None
-        sim = self._sim()
-        if lost and sim is not None:
-            pixel = sim.project(cam, sim.scene.target_position)
-        if pixel is None:
-            big = self.lost_target_error_deg
-            return PixelError(big, big, big), True
-        return angle_from_center(self.head.intrinsics(cam), pixel), lost
-
-    def _place_target(self, spec: dict | None) -> None:
-        scene = getattr(self.head, "scene", None)
-        if scene is None:
-            self._wait_for_target()  # the real head: the experimenter places the marker
-            return
-        spec = spec or {}  # checked by check_reset_options
-        if "position" in spec:
-            scene.place_target(spec["position"])
-            return
-        for attempt in range(30):
-            if attempt == 1 and self._start == "previous":
-                self.head.home()  # the gaze wandered where no target fits: start from home
-                self._start = "home"
-            position = self._sample_target(spec)
-            if position is not None:
-                scene.place_target(position)
-                return
-        raise ValueError(
-            f"no target position with {spec} is in view of both cameras and inside "
-            f"the target region {self.targets.region_deg} deg"
-        )
-
-    def _wait_for_target(self) -> None:
-        for _ in range(max(1, int(self.target_wait_s * self.head.tick_hz))):
-            if all(p is not None for p in self.head.locate_target().values()):
-                return
-            self.head.tick()
-        raise RuntimeError(
-            f"no target marker seen by both cameras within {self.target_wait_s} s; place the ArUco "
-            "marker (dijit_gym.markers.TARGET) in view of both cameras"
-        )
-
-    def _sample_target(self, spec: dict, tries: int = 12) -> np.ndarray | None:
-        """Draw up to `tries` candidate positions and return the first that fits, or None.
-
-        A candidate lies `amplitude` deg from the cyclopean gaze towards image direction
-        `direction`, at `depth`. It fits when both cameras see it, it is inside the target
-        region, and (when no amplitude is given) the eyes' mean amplitude falls in the drawn bin:
-        the bins then hold per eye, vergence included. (One candidate at a time, in plain
-        floats: from home three in four fit, so this is far cheaper than a numpy batch.)
-        """
-        rng, sim = self.np_random, self._sim()
-        lo, hi = self.targets.sample_bin(rng)
-        # Vergence adds to the cyclopean amplitude, so propose a little below the bin as well.
-        amp_lo = max(0.0, lo - 3.0)
-        depth_lo, depth_hi = self.targets.depth_m
-        region_pan, region_tilt = self.targets.region_deg
-        (rot_l, centre_l), (rot_r, centre_r) = sim.camera_pose("left"), sim.camera_pose("right")
-        basis = gaze_basis(rot_l[:, 2] + rot_r[:, 2], -(rot_l[:, 1] + rot_r[:, 1]))
-        eye_x, eye_y, eye_z = ((centre_l + centre_r) / 2).tolist()
-        head_rot = sim.head_rotation().tolist()
-        gaze_pan, gaze_tilt = head_frame_angles(basis[0], head_rot)
-        reach = (spec["amplitude_deg"] if "amplitude_deg" in spec else hi) + 2.0  # 2 deg: sphere vs plane
-        if math.hypot(max(abs(gaze_pan) - region_pan, 0.0), max(abs(gaze_tilt) - region_tilt, 0.0)) > reach:
-            return None  # the gaze is too far out for any candidate to land inside the region
-        # Eyes whose axes diverge by more than twice the bin (plus the most vergence a target at the
-        # near depth asks for) cannot both land within it: each is off by half the divergence.
-        divergence = math.degrees(math.acos(min(1.0, float(rot_l[:, 2] @ rot_r[:, 2]))))
-        max_vergence = 2 * math.degrees(math.atan(math.dist(centre_l.tolist(), centre_r.tolist()) / 2 / depth_lo))
-        if "amplitude_deg" not in spec and divergence > 2 * hi + max_vergence + 2.0:
-            return None
-        intrinsics = [self.head.intrinsics(cam) for cam in CAMERAS]
-        for u_amp, u_dir, u_depth in rng.random((tries, 3)).tolist():
-            amp = spec["amplitude_deg"] if "amplitude_deg" in spec else amp_lo + u_amp * (hi - amp_lo)
-            direction = spec["direction_deg"] if "direction_deg" in spec else 360.0 * u_dir
-            depth = float(spec["depth_m"] if "depth_m" in spec else depth_lo + u_depth * (depth_hi - depth_lo))
-            ray = rotate_towards(basis, float(amp), float(direction))
-            pan, tilt = head_frame_angles(ray, head_rot)
-            if abs(pan) > region_pan or abs(tilt) > region_tilt:
-                continue
-            position = (eye_x + depth * ray[0], eye_y + depth * ray[1], eye_z + depth * ray[2])
-            amplitudes = []
-            for cam, k in zip(CAMERAS, intrinsics):
-                pixel = sim.project(cam, position)
-                if pixel is None or not k.in_image(pixel, margin=0.06 * k.width):
-                    break
-                amplitudes.append(angle_from_center(k, pixel).total_deg)
-            else:
-                if "amplitude_deg" in spec or lo <= (amplitudes[0] + amplitudes[1]) / 2 < hi:
-                    return np.array(position)
-        return None
-
-    def _sim(self):
-        """The simulated head behind the scene (also behind an emulated hardware head), or None."""
-        scene = getattr(self.head, "scene", None)
-        return None if scene is None else scene.head
-
     def _observe(self, pixels: dict) -> dict:
         images = None
         if self.obs_mode in ("pixels", "both"):
@@ -450,31 +323,27 @@ class DijitEnv(gym.Env):
                 images = self.head.capture_resized(self.obs_image_size)
             else:
                 images = obs_lib.resize_images(self.head.capture(), self.obs_image_size)
-        return obs_lib.build(self.obs_mode, self.head, pixels, images)
+        obs = obs_lib.build(self.obs_mode, self.head, pixels, images)
+        obs.update(self.task_model.observation_extras(self.head))
+        return obs
 
     def _ground_truth(self) -> dict:
-        sim = self._sim()
+        sim = simulation_of(self.head)
         if sim is None:
             return {}
         return sim.ground_truth(cameras=False)
 
-    def _step_free(self, action):
+    def _free_head_action(self, action, current):
+        """A Dict action of every motor and both cameras' optics: (motor values, optics rows, clipped)."""
         if not isinstance(action, Mapping) or set(action) != {"motors", "optics"}:
             raise ValueError("Dijit/Head-v0 actions are a dict with keys 'motors' (9,) and 'optics' (2, 6)")
         motors, clipped_m = check_box_action(action["motors"], self.action_space["motors"])
         optics, clipped_o = check_box_action(action["optics"], self.action_space["optics"])
-        values = self.action_mapping.to_motor_values(motors, self.head.state.motor_command)
-        for cam, row in zip(CAMERAS, optics):
-            self.head.set_optics(cam, obs_lib.optics_from_action(row))
-        self.head.send_motor_command(values)
-        self.head.tick()
-        self._episode_step += 1
-        info = {
-            "action_clipped": clipped_m or clipped_o,
-            "motor_values": values.copy(),
-            "ground_truth": self._ground_truth(),
-        }
-        return self._observe({}), 0.0, False, False, info
+        return self.action_mapping.to_motor_values(motors, current), optics, clipped_m or clipped_o
+
+
+def _make_task(name: str, **kwargs) -> Task:
+    return FixationTask(**kwargs) if name == "fixation" else NoTask()
 
 
 def _open_head(backend, build, image_size, port, hardware_kwargs, head_kwargs) -> Head:

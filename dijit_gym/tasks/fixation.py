@@ -1,0 +1,183 @@
+"""The fixation task (`Dijit/Fixation-v0`, `Dijit/FixationFrames-v0`): a binocular saccade to an
+ArUco marker placed in both views, scored by the paper's error (angle of the landing point
+from the image centre), with the paper's corrective-saccade rule under saccade control."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dijit_gym.camera_model import PixelError, angle_from_center
+from dijit_gym.envs.targets import TargetDistribution, gaze_basis, head_frame_angles, rotate_towards
+from dijit_gym.head import CAMERAS, PAN_TILT, Head
+from dijit_gym.tasks.base import Task, simulation_of
+
+EYE_MOTORS = ("left_pan", "left_tilt", "right_pan", "right_tilt")
+NECK_MOTORS = ("neck_pan", "neck_left", "neck_right")
+
+
+class FixationTask(Task):
+    """Arguments are checked by `DijitEnv` (their meaning: its docstring's Arguments table)."""
+
+    takes_target_option = True
+
+    def __init__(
+        self,
+        *,
+        control: str,
+        neck: bool,
+        corrective: str,
+        corrective_threshold_deg: float,
+        lost_target_error_deg: float,
+        targets: TargetDistribution,
+        target_wait_s: float,
+    ):
+        self.motors = EYE_MOTORS + (NECK_MOTORS if neck else ())
+        self.control, self.corrective = control, corrective
+        self.corrective_threshold_deg = corrective_threshold_deg
+        self.lost_target_error_deg = lost_target_error_deg
+        self.targets = targets
+        self.target_wait_s = target_wait_s
+        self._start = "home"
+        self._primary_error: dict[str, float] = {}
+        self._amplitude: dict[str, float] = {}
+
+    # ---- Task hooks -----------------------------------------------------------------------
+    def reset(self, head: Head, rng: np.random.Generator, target: dict | None, start: str) -> tuple[str, dict, dict]:
+        self._start = start
+        self._place_target(head, rng, target)
+        pixels = head.locate_target()
+        self._amplitude = {cam: self._error_of(head, cam, pixels.get(cam))[0].total_deg for cam in CAMERAS}
+        return self._start, pixels, {"amplitude_deg": dict(self._amplitude)}
+
+    def adjust_command(self, values: np.ndarray, current: np.ndarray, step: int) -> np.ndarray:
+        if self.control == "saccade" and step == 1 and self.corrective == "if_needed":
+            for cam in CAMERAS:  # an eye already on target holds still
+                if self._primary_error.get(cam, np.inf) <= self.corrective_threshold_deg:
+                    values[list(PAN_TILT[cam])] = current[list(PAN_TILT[cam])]
+        return values
+
+    def detect(self, head: Head) -> dict:
+        return head.locate_target()
+
+    def score(self, head: Head, pixels: dict, step: int) -> tuple[float, bool, dict]:
+        info = {"saccade_index": step, "start": self._start}
+        errors = {}
+        for cam in CAMERAS:
+            err, lost = self._error_of(head, cam, pixels.get(cam))
+            errors[cam] = err.total_deg
+            info[f"{cam}_error_deg"] = err.total_deg
+            info[f"{cam}_error_h_deg"] = err.horizontal_deg
+            info[f"{cam}_error_v_deg"] = err.vertical_deg
+            info[f"{cam}_amplitude_deg"] = self._amplitude[cam]
+            info[f"{cam}_target_lost"] = lost
+        info["reward_terms"] = {f"{cam}_error": -errors[cam] / 2 for cam in CAMERAS}
+        reward = float(sum(info["reward_terms"].values()))
+        terminated = self._terminated(errors, step + 1)
+        if step == 0:
+            self._primary_error = errors
+        return reward, terminated, info
+
+    # ---- internals ------------------------------------------------------------------------
+    def _terminated(self, errors: dict[str, float], steps_done: int) -> bool:
+        if self.control == "frame":
+            return False
+        if steps_done >= 2 or self.corrective == "never":
+            return True
+        if self.corrective == "if_needed":
+            return all(e <= self.corrective_threshold_deg for e in errors.values())
+        return False
+
+    def _error_of(self, head: Head, cam: str, pixel):
+        """The paper's error for one eye; a lost target is charged its true angle when known."""
+        lost = pixel is None
+        sim = simulation_of(head)
+        if lost and sim is not None:
+            pixel = sim.project(cam, sim.scene.target_position)
+        if pixel is None:
+            big = self.lost_target_error_deg
+            return PixelError(big, big, big), True
+        return angle_from_center(head.intrinsics(cam), pixel), lost
+
+    def _place_target(self, head: Head, rng: np.random.Generator, spec: dict | None) -> None:
+        scene = getattr(head, "scene", None)
+        if scene is None:
+            self._wait_for_target(head)  # the real head: the experimenter places the marker
+            return
+        spec = spec or {}  # checked by check_reset_options
+        if "position" in spec:
+            scene.place_target(spec["position"])
+            return
+        for attempt in range(30):
+            if attempt == 1 and self._start == "previous":
+                head.home()  # the gaze wandered where no target fits: start from home
+                self._start = "home"
+            position = self._sample_target(head, rng, spec)
+            if position is not None:
+                scene.place_target(position)
+                return
+        raise ValueError(
+            f"no target position with {spec} is in view of both cameras and inside "
+            f"the target region {self.targets.region_deg} deg"
+        )
+
+    def _wait_for_target(self, head: Head) -> None:
+        for _ in range(max(1, int(self.target_wait_s * head.tick_hz))):
+            if all(p is not None for p in head.locate_target().values()):
+                return
+            head.tick()
+        raise RuntimeError(
+            f"no target marker seen by both cameras within {self.target_wait_s} s; place the ArUco "
+            "marker (dijit_gym.markers.TARGET) in view of both cameras"
+        )
+
+    def _sample_target(self, head: Head, rng: np.random.Generator, spec: dict, tries: int = 12) -> np.ndarray | None:
+        """Draw up to `tries` candidate positions and return the first that fits, or None.
+
+        A candidate lies `amplitude` deg from the cyclopean gaze towards image direction
+        `direction`, at `depth`. It fits when both cameras see it, it is inside the target
+        region, and (when no amplitude is given) the eyes' mean amplitude falls in the drawn bin:
+        the bins then hold per eye, vergence included. (One candidate at a time, in plain
+        floats: from home three in four fit, so this is far cheaper than a numpy batch.)
+        """
+        sim = simulation_of(head)
+        lo, hi = self.targets.sample_bin(rng)
+        # Vergence adds to the cyclopean amplitude, so propose a little below the bin as well.
+        amp_lo = max(0.0, lo - 3.0)
+        depth_lo, depth_hi = self.targets.depth_m
+        region_pan, region_tilt = self.targets.region_deg
+        (rot_l, centre_l), (rot_r, centre_r) = sim.camera_pose("left"), sim.camera_pose("right")
+        basis = gaze_basis(rot_l[:, 2] + rot_r[:, 2], -(rot_l[:, 1] + rot_r[:, 1]))
+        eye_x, eye_y, eye_z = ((centre_l + centre_r) / 2).tolist()
+        head_rot = sim.head_rotation().tolist()
+        gaze_pan, gaze_tilt = head_frame_angles(basis[0], head_rot)
+        reach = (spec["amplitude_deg"] if "amplitude_deg" in spec else hi) + 2.0  # 2 deg: sphere vs plane
+        if math.hypot(max(abs(gaze_pan) - region_pan, 0.0), max(abs(gaze_tilt) - region_tilt, 0.0)) > reach:
+            return None  # the gaze is too far out for any candidate to land inside the region
+        # Eyes whose axes diverge by more than twice the bin (plus the most vergence a target at the
+        # near depth asks for) cannot both land within it: each is off by half the divergence.
+        divergence = math.degrees(math.acos(min(1.0, float(rot_l[:, 2] @ rot_r[:, 2]))))
+        max_vergence = 2 * math.degrees(math.atan(math.dist(centre_l.tolist(), centre_r.tolist()) / 2 / depth_lo))
+        if "amplitude_deg" not in spec and divergence > 2 * hi + max_vergence + 2.0:
+            return None
+        intrinsics = [head.intrinsics(cam) for cam in CAMERAS]
+        for u_amp, u_dir, u_depth in rng.random((tries, 3)).tolist():
+            amp = spec["amplitude_deg"] if "amplitude_deg" in spec else amp_lo + u_amp * (hi - amp_lo)
+            direction = spec["direction_deg"] if "direction_deg" in spec else 360.0 * u_dir
+            depth = float(spec["depth_m"] if "depth_m" in spec else depth_lo + u_depth * (depth_hi - depth_lo))
+            ray = rotate_towards(basis, float(amp), float(direction))
+            pan, tilt = head_frame_angles(ray, head_rot)
+            if abs(pan) > region_pan or abs(tilt) > region_tilt:
+                continue
+            position = (eye_x + depth * ray[0], eye_y + depth * ray[1], eye_z + depth * ray[2])
+            amplitudes = []
+            for cam, k in zip(CAMERAS, intrinsics):
+                pixel = sim.project(cam, position)
+                if pixel is None or not k.in_image(pixel, margin=0.06 * k.width):
+                    break
+                amplitudes.append(angle_from_center(k, pixel).total_deg)
+            else:
+                if "amplitude_deg" in spec or lo <= (amplitudes[0] + amplitudes[1]) / 2 < hi:
+                    return np.array(position)
+        return None
