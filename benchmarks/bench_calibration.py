@@ -47,7 +47,7 @@ def _floor(head, config) -> dict:
     from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_LO, PAN_TILT
 
     pan_nodes, tilt_nodes = config.nodes()
-    head.scene.show_board(True)
+    head.simulation().show_board(True)
     command = MOTOR_HOME.copy()
     poses = []
     for i, j in sweep_order(pan_nodes.size, tilt_nodes.size):
@@ -79,7 +79,7 @@ def _floor(head, config) -> dict:
         floor_s = time.perf_counter() - start
     finally:
         pool.shutdown(wait=True)
-        head.scene.show_board(False)
+        head.simulation().show_board(False)
     return {"floor_s": floor_s, "floor_capture_s": capture_s, "floor_detect_s": detect_s}
 
 

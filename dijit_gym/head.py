@@ -2,7 +2,9 @@
 
 Everything above this module (env, tasks, calibration, evaluation) drives a `Head` the same way,
 whether it is the MuJoCo twin or the real head over the serial bridge; what only a simulation has
-(its scene, ground truth) they use where a head offers it, and work without it.
+(showing the board, placing the target, ground truth) is the optional `SimulationAccess` protocol
+below, which they use where a head offers it (`simulation_access(head)`) and work without,
+waiting for detection as on the real head.
 
 Motor values are the servos' own integer units: degrees from the servo's centre (the paper's
 1 deg motor resolution). What the cameras do when a motor moves is the head's business.
@@ -14,6 +16,7 @@ import abc
 import dataclasses
 import functools
 from collections.abc import Mapping
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -233,6 +236,14 @@ class Head(abc.ABC):
         check_camera(camera)
         return _nominal_intrinsics(*self.image_size)
 
+    def simulation(self) -> SimulationAccess | None:
+        """This head's own simulation access (`SimulationAccess`, below); None: not a simulation."""
+        return None
+
+    def emulator_simulation(self) -> SimulationAccess | None:
+        """The simulation behind an emulated device this head drives; None on a real device."""
+        return None
+
     def locate_target(self) -> dict[str, np.ndarray | None]:
         """Pixel (u, v) of the target marker's centre in each camera, None where not seen.
 
@@ -284,6 +295,59 @@ class Head(abc.ABC):
             f"a {type(self).__name__} cannot be copied or pickled: it holds a live simulation or device "
             "link; build another head with the same arguments instead"
         )
+
+
+# ---- the optional simulation-access protocol ---------------------------------------------------
+# A simulated head can show the calibration board, place or hide the target, and say where the
+# target truly is; a real head cannot (there the person moves the board and the marker, and the
+# code waits until the cameras detect them). So these are not on `Head`: a head offers them, or
+# not, through one explicit question:
+# - `head.simulation()`: the head's own simulation (`SimHead` offers its scene); None on every
+#   other head, the real `HardwareHead` included;
+# - `head.emulator_simulation()`: the simulation behind an emulated device (a `HardwareHead` whose
+#   cameras render the virtual Teensy's or the host's twin); None on a real head and on `SimHead`.
+# `simulation_access(head)` asks both, in that order; the env, the tasks and the calibration call
+# it. With an emulator they place the target and show the board themselves (so an emulated
+# episode matches the simulated one, and `info` holds ground truth); where it returns None they
+# take the real head's path and wait for detection.
+
+
+@runtime_checkable
+class SimulationAccess(Protocol):
+    """Sim-only operations on the world in front of a head (`dijit_gym.sim.scene.SimScene` is one)."""
+
+    #: the simulated head itself, for ground truth (`project`, `camera_pose`, `head_rotation`,
+    #: `true_intrinsics`, `ground_truth`); never for driving it: the Head interface does that
+    head: Head
+
+    def show_board(self, visible: bool = True, distance_m: float = ...) -> None:
+        """Stand the ChArUco board straight ahead of the eyes, or hide it (visible=False)."""
+
+    def place_target(self, position, facing=None) -> None:
+        """Put the target marker's centre at `position` (world metres), facing the eyes by default."""
+
+    def hide_target(self) -> None:
+        """Take the target marker out of every view."""
+
+    @property
+    def board_visible(self) -> bool: ...
+
+    @property
+    def target_visible(self) -> bool: ...
+
+    @property
+    def target_position(self) -> np.ndarray:
+        """Ground truth: the target marker's centre, world metres."""
+
+    @property
+    def eye_midpoint(self) -> np.ndarray:
+        """The cyclopean eye (midpoint of the optical centres), world metres."""
+
+
+def simulation_access(head: Head) -> SimulationAccess | None:
+    """The simulation `head` offers (its own, else its emulator's), or None on a real head."""
+    access = head.simulation()
+    return access if access is not None else head.emulator_simulation()
 
 
 @functools.lru_cache(maxsize=16)

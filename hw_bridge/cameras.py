@@ -67,9 +67,9 @@ class CameraSource(abc.ABC):
     def attach(self, head) -> None:  # noqa: B027 (optional hook, most sources need nothing)
         """Called by the connected `HardwareHead` that takes its images from this source."""
 
-    @property
-    def scene(self):
-        """The simulated scene behind the images, None for real cameras."""
+    def emulator_simulation(self):
+        """The simulation access (`dijit_gym.head.SimulationAccess`) of the emulator behind the images; None
+        for real cameras and where the source does not offer it."""
         return None
 
     def close(self) -> None:
@@ -118,8 +118,11 @@ class _Locked:
 class SimulatedCameras(CameraSource):
     """Images rendered by the simulated head that serves as the virtual Teensy's servos."""
 
-    def __init__(self, head, lock: threading.RLock, image_size: tuple[int, int]):
+    def __init__(self, head, lock: threading.RLock, image_size: tuple[int, int], *, offer_simulation: bool = True):
+        """offer_simulation=False: offer no simulation access, so the host takes the real head's
+        path (waits for the board and the target to be detected) over the emulator."""
         super().__init__(image_size)
+        self.offer_simulation = bool(offer_simulation)
         if tuple(head.image_size) != self.image_size:
             raise ValueError(
                 f"the emulated head renders {tuple(head.image_size)}, but image_size={self.image_size} was "
@@ -140,9 +143,8 @@ class SimulatedCameras(CameraSource):
         with self._lock:
             return self._head.locate_target()
 
-    @property
-    def scene(self):
-        return _Locked(self._head.scene, self._lock)
+    def emulator_simulation(self):
+        return _Locked(self._head.simulation(), self._lock) if self.offer_simulation else None
 
 
 BUILD_ID = re.compile(r"^(nominal|seed(\d+))-[0-9a-f]+$")
@@ -165,7 +167,7 @@ class TwinCameras(CameraSource):
 
     When the head connects, this source builds the host's own SimHead of the build the device
     reports (refusing an id this host's twin does not reproduce). Before each capture, target
-    location or scene access it moves that twin to the motor values the device last reported as
+    location or simulation access it moves that twin to the motor values the device last reported as
     applied (each STATE's `applied`), and lets the twin's servos settle, so the images follow what
     the link says the servos were told. The twin's servo imperfections (deadband, backlash,
     repeatability) are its own draw from the same build, not the device's; the scene (board,
@@ -216,9 +218,8 @@ class TwinCameras(CameraSource):
     def locate_target(self):
         return self._follow().locate_target()
 
-    @property
-    def scene(self):
-        return None if self._twin is None else self._follow().scene
+    def emulator_simulation(self):
+        return None if self._twin is None else self._follow().simulation()
 
     def _apply_optics(self, camera: str, settings: OpticalSettings) -> None:
         if self._twin is not None:

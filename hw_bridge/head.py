@@ -251,10 +251,11 @@ class HardwareHead(Head):
             raise HeadNotConnectedError("not connected: the build id comes from the device")
         return self.info.build_id
 
-    @property
-    def scene(self):
-        """The simulated scene when the cameras are simulated (virtual Teensy), else None."""
-        return self.cameras.scene
+    def emulator_simulation(self):
+        """The emulator's simulation access when the cameras render an emulated head (the virtual
+        Teensy's, or the host's twin of `dijit emulator`) and offer it, else None. `simulation()`
+        stays None: this head never is a simulation, and a real one offers neither."""
+        return self.cameras.emulator_simulation()
 
     @property
     def state(self) -> HeadState:

@@ -39,7 +39,7 @@ def test_the_same_seeded_episode_through_hardware_and_mujoco():
     sim_env.close()
     with VirtualTeensy(SimHead("nominal", image_size=SIZE, **QUIET)) as teensy:
         env = DijitEnv(backend="hardware", port=teensy.port, image_size=SIZE)
-        assert isinstance(env.head, HardwareHead) and env.head.scene is not None
+        assert isinstance(env.head, HardwareHead) and env.head.emulator_simulation() is not None
         got = fixation_episodes(env)
         env.close()
         assert teensy.audit.unsafe == 0 and teensy.audit.commands > 0
@@ -108,15 +108,16 @@ def test_twin_cameras_follow_the_motors_the_device_reports():
         VirtualTeensy(SimHead(3, image_size=SIZE, **QUIET)) as teensy,
         open_hardware_head(teensy.port, cameras="twin", image_size=SIZE, camera_kwargs=QUIET) as head,
     ):
-        assert head.scene is not None and head.scene.head is not teensy.head  # the host's own twin
+        assert head.simulation() is None and head.emulator_simulation().head is not teensy.head  # the host's twin
         for values in ([8, -4, 0, 8, -4, 0, 0, 0, 0], [-6, 5, 0, -6, 5, 0, 0, 0, 0]):
             head.move(values)
-            head.scene.place_target(head.scene.eye_midpoint + target)
+            scene = head.emulator_simulation()
+            scene.place_target(scene.eye_midpoint + target)
             with teensy.lock:
                 teensy.head.scene.place_target(teensy.head.scene.eye_midpoint + target)
                 device_view = teensy.head.locate_target()
             twin_view = head.locate_target()
-            assert np.array_equal(head.scene.head.state.motor_command, values)
+            assert np.array_equal(head.emulator_simulation().head.state.motor_command, values)
             for cam in ("left", "right"):
                 # a 14 deg move shifts the target by about 50 px; the twin differs by its own servo scatter only
                 assert np.linalg.norm(twin_view[cam] - device_view[cam]) < 2.0, cam

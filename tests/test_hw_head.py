@@ -103,7 +103,8 @@ def test_images_optics_scene_and_target_come_from_the_emulated_head(rig):
     optics = OpticalSettings(focus_m=1.2, exposure_ms=4.0, gain_db=3.0, white_balance=(1.1, 1.0, 0.9))
     head.set_optics("left", optics)
     assert head.optics("left") == optics == teensy.head.optics("left")
-    scene = head.scene
+    assert head.simulation() is None  # a hardware head is no simulation; its emulator offers one
+    scene = head.emulator_simulation()
     scene.place_target(scene.eye_midpoint + np.array([0.9, 0.0, 0.0]))
     found = head.locate_target()
     assert all(found[cam] is not None for cam in ("left", "right"))

@@ -14,7 +14,9 @@ measured on an earlier version of the twin were dropped; to compare on this one,
 calibration made with `CalibrationConfig(approach_deg=0)`, a serpentine sweep, beside the default.)
 
 The same code drives the simulated and the real head: it only moves motors, waits for them to
-settle, and captures. On the simulated head it shows the board first (`head.scene.show_board`).
+settle, and captures. Where the head offers simulation access (`dijit_gym.head.SimulationAccess`: the simulated
+head, an emulator) it shows the board first; on a head without it (the real head) it waits, at home,
+until the person has fixed the board in view of the cameras, and fails after `board_wait_s`.
 Detection runs in a worker thread while the head moves to the next view.
 """
 
@@ -22,6 +24,8 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import logging
+import math
 import threading
 import time
 
@@ -30,8 +34,12 @@ import numpy as np
 
 from baselines.homography import defaults
 from baselines.homography.calibration_file import Calibration, CameraCalibration, software_version, utc_now
-from dijit_gym.head import CAMERAS, MOTOR_HI, MOTOR_HOME, MOTOR_LO, PAN_TILT, Head, check_camera
+from dijit_gym.head import CAMERAS, MOTOR_HI, MOTOR_HOME, MOTOR_LO, PAN_TILT, Head, check_camera, simulation_access
 from dijit_gym.markers import BOARD, BoardSpec, charuco_board
+
+log = logging.getLogger(__name__)
+# How often a head without simulation access looks for the board while waiting for it (head time).
+BOARD_CHECK_S = 0.25
 
 
 class CalibrationError(RuntimeError):
@@ -175,6 +183,33 @@ def _image_name(image_dir, pan: int, tilt: int) -> str | None:
     return str(Path(image_dir) / f"{{camera}}_p{int(pan):+03d}_t{int(tilt):+03d}.png")
 
 
+def _wait_for_board(head: Head, config: CalibrationConfig, board: BoardSpec, wait_s: float) -> None:
+    """A head without simulation access: wait at home until every camera swept sees the board."""
+    every = max(1, round(BOARD_CHECK_S * head.tick_hz))
+    checks = max(1, math.ceil(wait_s * head.tick_hz / every))
+    missing = config.cameras
+    for k in range(checks):
+        images = head.capture()
+        seen = {cam: detect_corners(images[cam], board)[0].size for cam in config.cameras}
+        missing = tuple(cam for cam in config.cameras if seen[cam] < config.min_corners)
+        if not missing:
+            return
+        if k == 0:
+            log.warning(
+                "waiting up to %g s for the ChArUco board in view of the %s camera(s): fix it about "
+                "0.7 m straight in front of the head",
+                wait_s,
+                " and ".join(missing),
+            )
+        for _ in range(every):
+            head.tick()
+    raise CalibrationError(
+        f"no ChArUco board seen by the {' and '.join(missing)} camera(s) within {wait_s:g} s at home: "
+        "fix the board about 0.7 m straight in front of the head (this head offers no simulation "
+        "access to show it), or wait longer (board_wait_s)"
+    )
+
+
 def calibrate(
     head: Head,
     config: CalibrationConfig | None = None,
@@ -183,8 +218,13 @@ def calibrate(
     show_board: bool = True,
     board: BoardSpec = BOARD,
     image_dir=None,
+    board_wait_s: float = 60.0,
 ) -> Calibration:
     """Sweep the grid, detect and fit; returns a `Calibration` of this head's build.
+
+    show_board: show the board through the head's simulation access where it offers one, else
+    wait up to `board_wait_s` (head time) for the board to be detected at home; False: do neither
+    (the board is already where it should be).
 
     image_dir: also keep every view's images there as PNG (`{camera}_p{pan}_t{tilt}.png`); the
     calibration file itself keeps what the method needs (one homography per view), not images.
@@ -195,9 +235,12 @@ def calibrate(
     from dijit_gym.sim import twin_version_of
 
     config = config or CalibrationConfig()
+    number = isinstance(board_wait_s, int | float) and not isinstance(board_wait_s, bool)
+    if not (number and math.isfinite(board_wait_s) and board_wait_s > 0):
+        raise ValueError(f"board_wait_s must be a finite number of seconds > 0, got {board_wait_s!r}")
     pan_nodes, tilt_nodes = config.nodes()
     n, m = pan_nodes.size, tilt_nodes.size
-    scene = getattr(head, "scene", None) if show_board else None
+    scene = simulation_access(head) if show_board else None
     t0 = time.perf_counter()
     g = {cam: np.full((n, m, 3, 3), np.nan) for cam in config.cameras}
     n_corners = {cam: np.zeros((n, m), dtype=np.int64) for cam in config.cameras}
@@ -210,6 +253,8 @@ def calibrate(
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="charuco")
     try:
         head.home()
+        if show_board and scene is None:
+            _wait_for_board(head, config, board, board_wait_s)
         pending = []
         bar = tqdm(total=n * m, desc=f"calibrating {head.build_id}", unit="view", disable=not progress)
         with bar:
@@ -263,8 +308,8 @@ def calibrate(
             hint = " (none at all)" if n_corners[cam].max() == 0 else ""
             raise CalibrationError(
                 f"the ChArUco board was found in only {usable} of {n * m} views of the {cam} camera{hint}; "
-                "is the board in front of the head? (the simulated head shows it with "
-                "head.scene.show_board(True); "
+                "is the board in front of the head? (a head with simulation access shows it "
+                "unless show_board=False; "
                 "on the real head fix the board about 0.7 m in front, or calibrate a smaller range)"
             )
     cams = {

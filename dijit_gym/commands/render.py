@@ -48,10 +48,11 @@ def run(args: argparse.Namespace) -> int:
         for pan, tilt in PAN_TILT.values():
             values[pan], values[tilt] = args.pan, args.tilt
         head.move(values)
+        scene = head.simulation()
         if args.scene == "board":
-            head.scene.show_board(True)
+            scene.show_board(True)
         else:
-            head.scene.place_target(head.scene.eye_midpoint + np.array([0.9, 0.05, 0.03]))
+            scene.place_target(scene.eye_midpoint + np.array([0.9, 0.05, 0.03]))
         frame = side_by_side(head.capture())
     ok, data = cv2.imencode(out.suffix, cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
     if not ok:

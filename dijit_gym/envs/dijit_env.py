@@ -47,8 +47,9 @@ where no target fits). Saccade control: step 1 is the primary saccade, step 2 th
 in step 2 holds an eye whose primary error was already below it; "always": two steps; "never":
 one. Frame control (`Dijit/FixationFrames-v0`, `Dijit/Head-v0`): the env never terminates; episodes
 end by the registered time limit's truncation (60 ticks, 1 s; Head-v0 600 ticks). After
-`terminated=True` step() raises ResetNeededError until reset(). On the real head (no simulated
-scene) reset waits up to `target_wait_s` for the experimenter's marker. Reset options:
+`terminated=True` step() raises ResetNeededError until reset(). On a head without simulation
+access (`dijit_gym.head.SimulationAccess`: the real head) reset waits up to `target_wait_s` for the
+experimenter's marker. Reset options:
 `{"start": "home"|"previous", "target": {...}}`, where the target (fixation in simulation only) is
 any of `amplitude_deg` in [0, 30], `direction_deg` (finite; 0 = image right, 90 = up) and `depth_m`
 in [0.2, 10] m, or `{"position": (x, y, z)}` alone (world metres); unknown keys are refused.
@@ -121,8 +122,9 @@ from dijit_gym.head import (
     OpticalSettings,
     as_optics_mapping,
     check_image_size,
+    simulation_access,
 )
-from dijit_gym.tasks import TASKS, FixationTask, Task, simulation_of
+from dijit_gym.tasks import TASKS, FixationTask, Task
 from dijit_gym.tasks.base import NoTask
 
 CONTROLS = ("saccade", "frame")
@@ -235,7 +237,7 @@ class DijitEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._check_open()
         options = check_reset_options(options)
-        if options.get("target") is not None and simulation_of(self.head) is None:
+        if options.get("target") is not None and simulation_access(self.head) is None:
             raise ValueError("reset option 'target' needs the simulation; on the real head the experimenter places it")
         if options.get("target") is not None and not self.task_model.takes_target_option:
             raise ValueError("reset option 'target' is for task='fixation'")
@@ -328,10 +330,10 @@ class DijitEnv(gym.Env):
         return obs
 
     def _ground_truth(self) -> dict:
-        sim = simulation_of(self.head)
-        if sim is None:
+        access = simulation_access(self.head)
+        if access is None:
             return {}
-        return sim.ground_truth(cameras=False)
+        return access.head.ground_truth(cameras=False)
 
     def _free_head_action(self, action, current):
         """A Dict action of every motor and both cameras' optics: (motor values, optics rows, clipped)."""

@@ -37,7 +37,7 @@ import numpy as np
 
 from dijit_gym.camera_model import angle_from_center
 from dijit_gym.envs import targets
-from dijit_gym.head import CAMERAS
+from dijit_gym.head import CAMERAS, simulation_access
 
 # The paper's bins (envs/targets.py), with no target closer than 0.3 deg to the image centre.
 PAPER_BINS_DEG = ((0.3, targets.PAPER_BINS_DEG[0][1]),) + targets.PAPER_BINS_DEG[1:]
@@ -209,13 +209,13 @@ def lost_eyes(env, detected: dict) -> dict:
     missed = [cam for cam in CAMERAS if not detected[cam]]
     if not missed:
         return out  # the common case: no ground truth is touched
-    scene = getattr(env.unwrapped.head, "scene", None)  # as the env finds it (also behind the emulator)
-    sim = None if scene is None else scene.head
+    access = simulation_access(env.unwrapped.head)  # as the env finds it (also behind the emulator)
     for cam in missed:
-        if sim is None:
+        if access is None:
             out[cam] = True
             continue
-        pixel = sim.project(cam, scene.target_position)
+        sim = access.head
+        pixel = sim.project(cam, access.target_position)
         out[cam] = pixel is not None and sim.true_intrinsics(cam).in_image(pixel, margin=2)
     return out
 

@@ -200,6 +200,10 @@ class SimHead(Head):
 
         return TWIN_VERSION
 
+    def simulation(self) -> SimScene:
+        """The scene (board, target, ground truth): `dijit_gym.head.SimulationAccess`."""
+        return self.scene
+
     @property
     def target_detector(self) -> str:
         """How `locate_target` finds the marker: "projection" or "aruco" (see the class docstring)."""

@@ -3,7 +3,8 @@
 `DijitEnv` composes a head (simulated or real), a task, an observation mode and an action
 mapping; dm_control's Physics/Task split is the model. A task owns target placement, what is
 detected for the observation, reward, termination, its extra observation keys and its info; it
-never touches MuJoCo directly, only the `Head` interface (and, in simulation, the head's scene).
+never touches MuJoCo directly, only the `Head` interface and, where the head offers it, the
+simulation-access protocol (`dijit_gym.head.simulation_access`).
 
 Call order, per episode: `reset` once (after the env has chosen the start and homed the head),
 then per step `adjust_command` before the command is sent, `detect` after it settled (or ticked),
@@ -16,12 +17,6 @@ import numpy as np
 from gymnasium import spaces
 
 from dijit_gym.head import MOTOR_NAMES, Head
-
-
-def simulation_of(head: Head):
-    """The simulated head behind `head`'s scene (also behind an emulated hardware head), or None."""
-    scene = getattr(head, "scene", None)
-    return None if scene is None else scene.head
 
 
 class Task:

@@ -4,15 +4,17 @@ from the image centre), with the paper's corrective-saccade rule under saccade c
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 
 from dijit_gym.camera_model import PixelError, angle_from_center
 from dijit_gym.envs.targets import TargetDistribution, gaze_basis, head_frame_angles, rotate_towards
-from dijit_gym.head import CAMERAS, PAN_TILT, Head
-from dijit_gym.tasks.base import Task, simulation_of
+from dijit_gym.head import CAMERAS, PAN_TILT, Head, simulation_access
+from dijit_gym.tasks.base import Task
 
+log = logging.getLogger(__name__)
 EYE_MOTORS = ("left_pan", "left_tilt", "right_pan", "right_tilt")
 NECK_MOTORS = ("neck_pan", "neck_left", "neck_right")
 
@@ -92,16 +94,16 @@ class FixationTask(Task):
     def _error_of(self, head: Head, cam: str, pixel):
         """The paper's error for one eye; a lost target is charged its true angle when known."""
         lost = pixel is None
-        sim = simulation_of(head)
-        if lost and sim is not None:
-            pixel = sim.project(cam, sim.scene.target_position)
+        access = simulation_access(head) if lost else None
+        if access is not None:
+            pixel = access.head.project(cam, access.target_position)
         if pixel is None:
             big = self.lost_target_error_deg
             return PixelError(big, big, big), True
         return angle_from_center(head.intrinsics(cam), pixel), lost
 
     def _place_target(self, head: Head, rng: np.random.Generator, spec: dict | None) -> None:
-        scene = getattr(head, "scene", None)
+        scene = simulation_access(head)
         if scene is None:
             self._wait_for_target(head)  # the real head: the experimenter places the marker
             return
@@ -123,9 +125,16 @@ class FixationTask(Task):
         )
 
     def _wait_for_target(self, head: Head) -> None:
-        for _ in range(max(1, int(self.target_wait_s * head.tick_hz))):
+        """A head without simulation access: wait until the person's marker is in both views."""
+        for tick in range(max(1, int(self.target_wait_s * head.tick_hz))):
             if all(p is not None for p in head.locate_target().values()):
                 return
+            if tick == 0:
+                log.warning(
+                    "waiting up to %g s for the ArUco target marker in view of both cameras; place it "
+                    "in front of the head",
+                    self.target_wait_s,
+                )
             head.tick()
         raise RuntimeError(
             f"no target marker seen by both cameras within {self.target_wait_s} s; place the ArUco "
@@ -141,7 +150,7 @@ class FixationTask(Task):
         the bins then hold per eye, vergence included. (One candidate at a time, in plain
         floats: from home three in four fit, so this is far cheaper than a numpy batch.)
         """
-        sim = simulation_of(head)
+        sim = simulation_access(head).head  # only called where _place_target found the access
         lo, hi = self.targets.sample_bin(rng)
         # Vergence adds to the cyclopean amplitude, so propose a little below the bin as well.
         amp_lo = max(0.0, lo - 3.0)
