@@ -186,3 +186,14 @@ def test_a_damaged_report_is_refused_naming_it(tmp_path, content):
     with pytest.raises(ValueError) as exc:
         load_report(path)
     assert str(path) in str(exc.value)
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf", "soon"])
+def test_calibrate_board_wait_is_checked_by_the_parser(value, capsys):
+    """--board-wait-s (how long a head without simulation access waits for the board) is refused
+    before any head is built."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(["calibrate", "--board-wait-s", value])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--board-wait-s" in err and "seconds > 0" in err

@@ -6,6 +6,9 @@ hardware`) the camera source is chosen with `--cameras` (twin for `dijit emulato
 
 from __future__ import annotations
 
+import argparse
+import math
+
 
 def register(subparsers) -> None:
     from baselines.homography import defaults
@@ -49,10 +52,28 @@ def register(subparsers) -> None:
         metavar=("LOW", "HIGH"),
         help=f"tilt motor values to cover (default {defaults.TILT_RANGE[0]} {defaults.TILT_RANGE[1]})",
     )
+    p.add_argument(
+        "--board-wait-s",
+        type=positive_seconds,
+        default=60.0,
+        metavar="S",
+        help="on a head without simulation access (the real one): how long to wait, at home, for the "
+        "ChArUco board to be seen before failing (default 60)",
+    )
     add_backend_arguments(p)
     p.add_argument("--save-images", default=None, metavar="DIR", help="also keep every view's images (PNG)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds > 0, got {text!r}")
+    return value
 
 
 def run(args) -> int:
@@ -80,7 +101,9 @@ def run(args) -> int:
         path = check_output_file(
             args.out or default_calibration_path(head.build_id, head.image_size), "calibration file"
         )
-        cal = calibrate(head, config, progress=not args.no_progress, image_dir=args.save_images)
+        cal = calibrate(
+            head, config, progress=not args.no_progress, image_dir=args.save_images, board_wait_s=args.board_wait_s
+        )
     finally:
         env.close()
     path = save_calibration(cal, path)
