@@ -19,12 +19,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
+from machine_info import machine_info  # noqa: E402  (benchmarks/machine_info.py)
 
 TARGET_WALL_S = 5.0
 TARGET_RATIO = 1.5
@@ -175,11 +175,7 @@ def run(build_seed: int = 0, image_size=(640, 432), repeats: int = 3) -> dict:
             "ratio_to_floor": TARGET_RATIO,
             "saccade_ms": TARGET_SACCADE_MS,
         },
-        "machine": {
-            "cpus": os.cpu_count(),
-            "python": platform.python_version(),
-            "platform": platform.platform(),
-        },
+        "machine": machine_info(),
     }
     out["pass"] = {
         "calibration_s": out["calibration_s"] <= TARGET_WALL_S,

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import select
 import shutil
 import subprocess
@@ -39,6 +38,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
+from machine_info import emit, machine_info  # noqa: E402  (benchmarks/machine_info.py)
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -245,12 +245,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default=None, help="also write the JSON here")
     args = parser.parse_args(argv)
     result = {
-        "machine": {
-            "python": platform.python_version(),
-            "cpus": os.cpu_count(),
-            "platform": platform.platform(),
-            "load_average_1min_at_start": round(os.getloadavg()[0], 2),
-        },
+        "machine": machine_info(),
         "target_p99_jitter_ms": 2.0,
         "bare_pty_echo": pty_echo(),
         "emulator_in_process": in_process(args.seconds),
@@ -273,10 +268,7 @@ def main(argv=None) -> dict:
         ]
         campaign["recovery_meets_target"] = not campaign["scenarios_slower_than_target"]
         result["fault_campaign"] = campaign
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(result, args.out)
     return result
 
 

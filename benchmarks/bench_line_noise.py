@@ -17,9 +17,7 @@ dijit_gym from another checkout (e.g. the code before a change) to compare like 
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import random
 import sys
 import threading
@@ -27,6 +25,9 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+from machine_info import emit, machine_info  # noqa: E402  (benchmarks/machine_info.py)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -127,21 +128,14 @@ def main(argv=None) -> dict:
     sys.path.insert(0, str(code))
     result = {
         "code": str(code),
-        "machine": {
-            "python": platform.python_version(),
-            "cpus": os.cpu_count(),
-            "load_average_1min_at_start": round(os.getloadavg()[0], 2),
-        },
+        "machine": machine_info(),
         "seconds_per_direction": args.seconds,
         "bursts_per_second": args.rate,
         "no_noise": run_direction(None, args.seconds, args.rate),
         "host_to_device": run_direction("rx", args.seconds, args.rate),
         "device_to_host": run_direction("tx", args.seconds, args.rate),
     }
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(result, args.out)
     return result
 
 

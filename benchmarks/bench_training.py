@@ -16,10 +16,11 @@ import argparse
 import dataclasses
 import json
 import os
-import platform
 import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+from machine_info import machine_info  # noqa: E402  (benchmarks/machine_info.py)
 
 
 def env_rate(config, seconds: float, scale: float = 1.0) -> dict:
@@ -110,13 +111,7 @@ def main(argv=None) -> dict:
     p.add_argument("--variants", action="store_true", help="also torch 2 threads and subprocess envs")
     args = p.parse_args(argv)
     out = {
-        "machine": {
-            "cpu_count": os.cpu_count(),
-            "python": platform.python_version(),
-            "torch": torch.__version__,
-            "cuda": torch.cuda.is_available(),
-            "load_avg_1min": round(os.getloadavg()[0], 2),
-        },
+        "machine": machine_info(torch=torch.__version__, cuda=torch.cuda.is_available()),
     }
     for agent, steps in (("features", args.features_steps), ("pixels", args.pixels_steps)):
         config = dataclasses.replace(preset(agent), eval_freq=0, checkpoint_freq=0)
@@ -133,7 +128,7 @@ def main(argv=None) -> dict:
             row["train_torch_2_threads"] = train_rate(dataclasses.replace(config, torch_threads=2), steps)
             row["train_subproc"] = train_rate(dataclasses.replace(config, vec_env="subproc"), steps)
         out[agent] = row
-    out["machine"]["load_avg_1min_after"] = round(os.getloadavg()[0], 2)
+    out["machine"]["load_average_1min_after"] = round(os.getloadavg()[0], 2)
     return out
 
 

@@ -29,7 +29,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -40,6 +39,10 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))  # the other benchmark scripts, importable by name
+
+from machine_info import machine_info  # noqa: E402
+
 ROOT = HERE.parent
 DEFAULT_OUT = HERE / "results" / "figures.json"
 CONTROLLER_BUILDS = (0, 1, 2, 100, 101, 102)
@@ -136,7 +139,6 @@ def controller(work: Path) -> dict:
 
 
 def error_budget(work: Path) -> dict:
-    sys.path.insert(0, str(HERE))
     import error_budget as budget
 
     result = budget.main(0)
@@ -552,21 +554,6 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
 # ---- main --------------------------------------------------------------------------------------
 
 
-def _machine() -> dict:
-    import mujoco
-
-    try:
-        load = [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        load = None
-    return {
-        "cpu_count": os.cpu_count(),
-        "python": platform.python_version(),
-        "mujoco": mujoco.__version__,
-        "load_average_at_start": load,
-    }
-
-
 def parse_sections(text: str | None) -> list[str]:
     if text is None:
         return list(SECTIONS)
@@ -599,7 +586,7 @@ def main(argv=None) -> int:
         work.mkdir(parents=True, exist_ok=True)
         for name in sections:
             t0 = time.perf_counter()
-            machine = _machine()
+            machine = machine_info()
             (work / name).mkdir(parents=True, exist_ok=True)
             result = SECTIONS[name](work / name)
             result["section_wall_s"] = round(time.perf_counter() - t0, 1)

@@ -265,14 +265,20 @@ def cpp_transcript(harness: Path, script: list[str]) -> list[tuple[list[str], li
     return steps
 
 
-def test_cpp_device_core_does_what_the_python_twin_does_byte_for_byte(harness):
-    script = device_script()
+def both_cores_answer_alike(harness, script):
+    """Run `script` through the Python and the C++ device cores; assert every answer is the same.
+    Returns the Python transcript and the frames it sent, decoded."""
     py, cpp = python_transcript(script), cpp_transcript(harness, script)
     assert len(py) == len(cpp) == len(script)
     for line, a, b in zip(script, py, cpp, strict=True):
         assert a == b, f"after `{line[:60]}`:\n python {a}\n c++    {b}"
+    return py, [p.decode_frame(bytes.fromhex(f.split()[1])) for _, fs in py for f in fs]
+
+
+def test_cpp_device_core_does_what_the_python_twin_does_byte_for_byte(harness):
+    script = device_script()
+    py, frames = both_cores_answer_alike(harness, script)
     # and the script did exercise what it claims to
-    frames = [p.decode_frame(bytes.fromhex(f.split()[1])) for _, fs in py for f in fs]
     nacks = {f.message.code for f in frames if isinstance(f.message, p.Nack)}
     assert nacks == set(p.NackCode)
     logs = " | ".join(f.message.message for f in frames if isinstance(f.message, p.Log))
@@ -324,11 +330,7 @@ def test_cpp_device_core_survives_mutants_and_noise_exactly_like_the_python_twin
     """Fuzzing the firmware: no crash (the sanitizers watch memory), and every answer, servo
     output and counter the same as the Python core's, whose outputs the host can decode."""
     script = fuzz_script(seed=9)
-    py, cpp = python_transcript(script), cpp_transcript(harness, script)
-    assert len(py) == len(cpp) == len(script)
-    for line, a, b in zip(script, py, cpp, strict=True):
-        assert a == b, f"after `{line[:60]}`:\n python {a}\n c++    {b}"
-    frames = [p.decode_frame(bytes.fromhex(f.split()[1])) for _, fs in py for f in fs]
+    py, frames = both_cores_answer_alike(harness, script)
     nacks = {f.message.code for f in frames if isinstance(f.message, p.Nack)}
     assert {p.NackCode.BAD_LENGTH, p.NackCode.UNKNOWN_TYPE, p.NackCode.BAD_VERSION} <= nacks
     for calls, _ in py:
