@@ -27,11 +27,15 @@ def test_run_env_benchmark_refuses_bad_seconds(value):
         benchmark.run_env_benchmark(seconds=value)
 
 
-def test_bench_refuses_an_unwritable_out_before_measuring(tmp_path, capsys):
+def test_bench_refuses_an_unwritable_out_before_measuring(tmp_path, capsys, monkeypatch):
+    def no_measuring(**_):
+        raise AssertionError("the benchmark ran before --out was checked")
+
+    monkeypatch.setattr(benchmark, "run_env_benchmark", no_measuring)
     assert main(["bench", "--seconds", "1", "--out", str(tmp_path)]) == 2  # a folder
-    assert main(["bench", "--seconds", "1", "--out", str(tmp_path / "no" / "x.json")]) == 2
+    assert main(["bench", "--seconds", "1", "--out", "/proc/dijit-bench.json"]) == 2  # the kernel refuses
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 2 and "is a folder" in err[0] and "does not exist" in err[1]
+    assert len(err) == 2 and "is a folder" in err[0] and "cannot write in /proc" in err[1]
 
 
 @pytest.fixture

@@ -85,7 +85,7 @@ def test_optics_from_any_action_in_the_box_are_valid_settings(row):
 @pytest.mark.parametrize(
     "kwargs,error,match",
     [
-        ({"max_delta_deg": math.inf}, ValueError, r"max_delta_deg must be a number of degrees in \(0, 270\]"),
+        ({"max_delta_deg": math.inf}, ValueError, r"max_delta_deg must be a number in \(0, 270\]"),
         ({"max_delta_deg": math.nan}, ValueError, "max_delta_deg must be"),
         ({"max_delta_deg": -5.0}, ValueError, "max_delta_deg must be"),
         ({"max_delta_deg": 0}, ValueError, "max_delta_deg must be"),

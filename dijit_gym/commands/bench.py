@@ -28,34 +28,20 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _check_out(path) -> None:
-    """Refuse an --out that cannot be written before the benchmark runs, not after."""
-    import os
-    from pathlib import Path
-
-    out = Path(path)
-    if out.is_dir():
-        raise ValueError(f"--out {path} is a folder; give a file name")
-    if not out.parent.is_dir():
-        raise ValueError(f"--out {path}: the folder {out.parent} does not exist")
-    if not os.access(out.parent, os.W_OK) or (out.exists() and not os.access(out, os.W_OK)):
-        raise ValueError(f"--out {path} is not writable")
-
-
 def run(args: argparse.Namespace) -> int:
     import json
-    from pathlib import Path
 
+    from dijit_gym.atomic import atomic_write_text, check_output_file
     from dijit_gym.benchmark import missed_targets, run_env_benchmark
 
     seconds = _seconds(args.seconds)
     if args.out:
-        _check_out(args.out)
+        check_output_file(args.out, "--out")
     result = run_env_benchmark(seconds=seconds)
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:
-        Path(args.out).write_text(text + "\n")
+        atomic_write_text(args.out, text + "\n")
     missed = missed_targets(result)
     if missed:
         print(f'dijit bench: target missed: {", ".join(missed)} (see "pass" and "targets")', file=sys.stderr)

@@ -8,10 +8,10 @@ around the current command (a saccade amplitude). Either way the result is round
 from __future__ import annotations
 
 import dataclasses
-import numbers
 
 import numpy as np
 
+from dijit_gym.envs.validation import check_real
 from dijit_gym.head import MOTOR_HI, MOTOR_LO, MOTOR_NAMES
 
 ACTION_MODES = ("absolute", "relative")
@@ -21,12 +21,7 @@ MAX_DELTA_LIMIT_DEG = float(np.max(MOTOR_HI - MOTOR_LO))
 
 def check_max_delta_deg(value) -> float:
     """The relative action scale: a finite number of degrees in (0, MAX_DELTA_LIMIT_DEG]."""
-    allowed = f"a number of degrees in (0, {MAX_DELTA_LIMIT_DEG:g}]"
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"max_delta_deg must be {allowed}, got {value!r}")
-    if not 0 < value <= MAX_DELTA_LIMIT_DEG:  # also refuses NaN
-        raise ValueError(f"max_delta_deg must be {allowed}, got {value!r}")
-    return float(value)
+    return check_real("max_delta_deg", value, 0.0, MAX_DELTA_LIMIT_DEG, lo_open=True)
 
 
 @dataclasses.dataclass(frozen=True)

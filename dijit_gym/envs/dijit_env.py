@@ -55,8 +55,8 @@ any of `amplitude_deg` in [0, 30], `direction_deg` (finite; 0 = image right, 90 
 in [0.2, 10] m, or `{"position": (x, y, z)}` alone (world metres); unknown keys are refused.
 
 ## Errors
-Bad arguments, reset options and actions raise ValueError (out of range) or TypeError (wrong
-kind), naming what is allowed, before any work. step() before reset(), after a failed reset() or
+Bad arguments, reset options and actions raise ValueError or TypeError (some values of the
+wrong kind), one line naming what is allowed, before any work. step() before reset(), after a failed reset() or
 after termination raises `ResetNeededError`; step(), reset() and render() after close() raise
 `EnvClosedError` (both RuntimeError; closing twice is fine). An env cannot be copied or pickled
 (`copy.deepcopy`, `pickle` raise TypeError): it holds a live simulation or serial link; make
@@ -170,13 +170,15 @@ class DijitEnv(gym.Env):
         optics: OpticalSettings | dict | None = None,
         render_mode: str | None = None,
     ):
-        # Every argument is checked before the head is built (that takes a while).
+        # Every argument is checked before the head is built (that takes a while); the build itself
+        # is checked by the backend as it builds the head.
         check_choice("task", task, TASKS)
         check_choice("control", control, CONTROLS)
         check_choice("obs_mode", obs_mode, obs_lib.OBS_MODES)
         check_choice("action_mode", action_mode, ACTION_MODES)
         check_choice("corrective", corrective, CORRECTIVE)
         check_choice("backend", backend, backend_names())
+        backend_impl = get_backend(backend)
         if render_mode is not None:
             check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
         max_delta_deg = check_max_delta_deg(max_delta_deg)
@@ -186,7 +188,7 @@ class DijitEnv(gym.Env):
         self.start_home_prob = check_real("start_home_prob", start_home_prob, 0.0, 1.0)
         self.settle_max_ticks = check_int("settle_max_ticks", settle_max_ticks, 2)
         self.target_wait_s = check_real("target_wait_s", target_wait_s, 0.0, lo_open=True)
-        image_size = check_image_size(image_size, "image_size", get_backend(backend).max_image_size)
+        image_size = check_image_size(image_size, "image_size", backend_impl.max_image_size)
         self.obs_image_size = check_image_size(obs_image_size, "obs_image_size")
         self.targets = TargetDistribution(depth_m=check_depth_range(target_depth_m))
         hardware_kwargs = check_optional_dict("hardware_kwargs", hardware_kwargs)
@@ -209,8 +211,9 @@ class DijitEnv(gym.Env):
         )
         self.render_mode = render_mode
         self._closed = False
+        self._started = False  # the first reset() reseeds the head's noise
         self._needs_reset = "call reset() before step()"
-        self.head: Head = _open_head(backend, build, image_size, port, hardware_kwargs, head_kwargs)
+        self.head: Head = _open_head(backend_impl, build, image_size, port, hardware_kwargs, head_kwargs)
         self.backend = backend
         for cam, settings in optics.items():
             self.head.set_optics(cam, settings)
@@ -243,7 +246,7 @@ class DijitEnv(gym.Env):
             raise ValueError("reset option 'target' is for task='fixation'")
         super().reset(seed=seed)
         self._needs_reset = "the last reset() failed; call reset() again before step()"
-        fresh = seed is not None or not hasattr(self, "_started")
+        fresh = seed is not None or not self._started
         if fresh and hasattr(self.head, "reset"):
             self.head.reset(seed=int(self.np_random.integers(2**31)))
         self._started = True
@@ -348,7 +351,7 @@ def _make_task(name: str, **kwargs) -> Task:
     return FixationTask(**kwargs) if name == "fixation" else NoTask()
 
 
-def _open_head(backend, build, image_size, port, hardware_kwargs, head_kwargs) -> Head:
-    return get_backend(backend).open(
+def _open_head(backend_impl, build, image_size, port, hardware_kwargs, head_kwargs) -> Head:
+    return backend_impl.open(
         build=build, image_size=image_size, port=port, hardware_kwargs=hardware_kwargs, head_kwargs=head_kwargs
     )

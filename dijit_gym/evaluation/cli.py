@@ -154,7 +154,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from dijit_gym.evaluation.evaluate import check_report_dir, default_out_dir, evaluate
+    from dijit_gym.evaluation.evaluate import default_out_dir, evaluate
     from dijit_gym.evaluation.protocol import ProtocolConfig
     from dijit_gym.evaluation.report import markdown_table
 
@@ -172,7 +172,6 @@ def run(args) -> int:
         raise ValueError("--detector chooses the simulated head's detector; a hardware head detects with its own")
     build = build_of(args)
     out = args.out if args.out is not None else default_out_dir(args.policy, "hardware" if env_kwargs else build)
-    check_report_dir(out)  # before the protocol, not after it
     report, out_dir = evaluate(
         args.policy,
         build=build,
