@@ -12,11 +12,10 @@ import argparse
 import dataclasses
 import json
 import os
-import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from shape_targets import VARIANTS, apply_settings  # noqa: E402  (beside this script)
+from shape_targets import VARIANTS, apply_settings, fresh_calibration_cache  # noqa: E402  (beside this script)
 
 from dijit_gym.evaluation.evaluate import evaluate  # noqa: E402
 from dijit_gym.head import N_MOTORS  # noqa: E402
@@ -49,8 +48,7 @@ def _plans(base: BuildParams, load: bool) -> list[tuple[str, BuildParams]]:
 
 def main(seed: int, load: bool = False) -> dict:
     out = {"build_seed": seed, "policy": "homography", "load_effects": load, "variants": {}}
-    with tempfile.TemporaryDirectory() as tmp:
-        os.environ["DIJIT_GYM_CACHE"] = tmp  # calibrate every variant afresh, keep no files
+    with fresh_calibration_cache() as tmp:
         for label, build in _plans(BuildParams.from_seed(seed), load):
             report, _ = evaluate("homography", build=build, out_dir=os.path.join(tmp, build.name), progress=False)
             eyes = report["eyes"]

@@ -20,7 +20,7 @@ recorded file against them (and, marked slow, a fresh run). Timings depend on th
 its load: their bands are wide and the file records the machine.
 
 Run: `MUJOCO_GL=egl python benchmarks/figures.py [--only SECTION[,SECTION]] [--out FILE]`
-(default out: benchmarks/results/figures.json; all sections take about 15-20 minutes on 2 cores).
+(default out: benchmarks/results/figures.json; all sections take about 15 minutes on 2 cores).
 """
 
 from __future__ import annotations
@@ -152,7 +152,7 @@ def error_budget(work: Path) -> dict:
 
 def _run_json(cmd: list[str], env: dict | None = None, out_file: Path | None = None) -> dict:
     run = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **(env or {})}, cwd=ROOT)
-    if run.returncode != 0 and (out_file is None or not out_file.exists()):
+    if run.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed: {run.stderr.strip().splitlines()[-1:]}")
     return json.loads(out_file.read_text() if out_file is not None else run.stdout)
 

@@ -10,6 +10,7 @@ Usage: python benchmarks/shape_targets.py BUILD... [--variant NAME] [--set KEY=V
 """
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
@@ -18,7 +19,9 @@ import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+
 from dijit_gym.evaluation.evaluate import evaluate  # noqa: E402
+from dijit_gym.evaluation.report import PAPER  # noqa: E402
 from dijit_gym.head import MOTORS  # noqa: E402
 from dijit_gym.sim.build import BuildParams, make_build, motor_kind, parse_build, per_motor  # noqa: E402
 
@@ -72,11 +75,10 @@ VARIANTS = {
     # The frame's inertial overtravel in the play, with the tilt preload (it lowers the error).
     "overtravel": {"overtravel_pan": 0.05, "overtravel_tilt": 0.05, "preload_tilt": 0.7},
 }
-PAPER_MEAN = {"left": 1.17, "right": 1.14}
-PAPER_REPEAT = {
-    "left": {"sd_home_h_deg": 0.30, "sd_home_v_deg": 0.07, "sd_landing_h_deg": 0.36, "sd_landing_v_deg": 0.13},
-    "right": {"sd_home_h_deg": 0.16, "sd_home_v_deg": 0.13, "sd_landing_h_deg": 0.22, "sd_landing_v_deg": 0.21},
-}
+# The paper's figures, as the evaluation report quotes them.
+PAPER_MEAN = {cam: PAPER["eyes"][cam]["primary"]["mean_deg"] for cam in ("left", "right")}
+REPEAT_SDS = ("sd_home_h_deg", "sd_home_v_deg", "sd_landing_h_deg", "sd_landing_v_deg")
+PAPER_REPEAT = {cam: {key: PAPER["repeatability"][cam][key] for key in REPEAT_SDS} for cam in ("left", "right")}
 EYES = ("left", "right")
 
 
@@ -126,10 +128,25 @@ def eye_statistics(report: dict, naive: dict, cam: str) -> dict:
     return out
 
 
+@contextlib.contextmanager
+def fresh_calibration_cache():
+    """A temporary folder as the calibration cache (every variant calibrated afresh, no files
+    kept); the caller's DIJIT_GYM_CACHE is restored afterwards."""
+    before = os.environ.get("DIJIT_GYM_CACHE")
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["DIJIT_GYM_CACHE"] = tmp
+        try:
+            yield tmp
+        finally:
+            if before is None:
+                os.environ.pop("DIJIT_GYM_CACHE", None)
+            else:
+                os.environ["DIJIT_GYM_CACHE"] = before
+
+
 def run(builds: list, settings: dict, label: str) -> dict:
     out = {"variant": label, "settings": settings, "builds": {}}
-    with tempfile.TemporaryDirectory() as tmp:
-        os.environ["DIJIT_GYM_CACHE"] = tmp  # calibrate every variant afresh, keep no files
+    with fresh_calibration_cache() as tmp:
         for b in builds:
             build = apply_settings(make_build(b), settings, label)
             reports = {}

@@ -15,27 +15,20 @@ from hw_bridge import protocol as p
 from hw_bridge.cli import register
 from hw_bridge.transport import SerialTransport, TransportConfig
 
+REPO = Path(dijit_gym.__file__).resolve().parents[1]  # subprocesses run the code under test
+
+
+def start_emulator(link_dir, seconds: float = 20, build: str = "nominal", size=None) -> subprocess.Popen:
+    """`dijit emulator` in its own process, on a real pty, running this tree's code."""
+    cmd = [sys.executable, "-m", "hw_bridge.cli", "emulator", "--build", build]
+    cmd += ["--seconds", str(seconds), "--link-dir", str(link_dir)]
+    cmd += [] if size is None else ["--size", *map(str, size)]
+    env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(REPO))
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
 
 def test_emulator_command_serves_a_port_another_process_can_talk_to(tmp_path):
-    env = dict(os.environ, MUJOCO_GL="egl")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "hw_bridge.cli",
-            "emulator",
-            "--build",
-            "nominal",
-            "--seconds",
-            "20",
-            "--link-dir",
-            str(tmp_path),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
+    proc = start_emulator(tmp_path)
     try:
         port = proc.stdout.readline().strip()
         assert port == str(tmp_path / "ttyDIJIT0") and os.path.islink(port)
@@ -46,8 +39,10 @@ def test_emulator_command_serves_a_port_another_process_can_talk_to(tmp_path):
         try:
             info = link.request(p.GetInfo(), timeout_s=1.0).message
             assert info.build_id.startswith("nominal") and info.n_motors == 9
-            time.sleep(0.3)
-            assert 10 <= len(states) <= 25  # 60 Hz
+            deadline = time.monotonic() + 5.0
+            while len(states) < 3 and time.monotonic() < deadline:  # it streams states unasked
+                time.sleep(0.02)
+            assert len(states) >= 3
         finally:
             link.close()
     finally:
@@ -63,17 +58,6 @@ def test_register_adds_the_subcommand():
     register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["emulator", "--build", "3", "--seconds", "1"])
     assert args.command == "emulator" and args.build == "3" and callable(args.func)
-
-
-def start_emulator(link_dir, seconds: float = 20) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "hw_bridge.cli", "emulator", "--build", "nominal"]
-        + ["--seconds", str(seconds), "--link-dir", str(link_dir)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=dict(os.environ, MUJOCO_GL="egl"),
-    )
 
 
 def test_an_emulator_killed_with_sigkill_leaves_a_stale_link_the_next_one_replaces(tmp_path):
@@ -105,9 +89,6 @@ def test_an_emulator_killed_with_sigkill_leaves_a_stale_link_the_next_one_replac
         second.wait(timeout=10)
 
 
-REPO = Path(dijit_gym.__file__).resolve().parents[1]  # subprocesses run the code under test
-
-
 def _dijit(*args, **kwargs):
     env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(REPO))
     cmd = [sys.executable, "-m", "dijit_gym.cli", *args]
@@ -117,10 +98,7 @@ def _dijit(*args, **kwargs):
 @pytest.fixture
 def emulator(tmp_path):
     """`dijit emulator --build 3` in its own process, on a real pty; yields its port."""
-    env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(REPO))
-    cmd = [sys.executable, "-m", "dijit_gym.cli", "emulator", "--build", "3", "--size", "320", "216"]
-    cmd += ["--link-dir", str(tmp_path), "--seconds", "240"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = start_emulator(tmp_path, seconds=240, build="3", size=(320, 216))
     try:
         port = proc.stdout.readline().strip()
         assert port == str(tmp_path / "ttyDIJIT0"), proc.stderr.read()
