@@ -24,16 +24,20 @@ def test_default_step_cap_is_three_ticks_of_servo_speed():
     assert caps == {"left_pan": 30, "neck_pan": 19, "neck_left": 15}  # MG90S 600, 20 kg 375, HS-422 286 deg/s
 
 
-def test_the_step_cap_comes_from_the_simulators_servo_table():
+def test_the_step_cap_comes_from_the_simulators_servo_table(monkeypatch):
     """One servo table: a speed changed in dijit_gym/sim/servo.py changes the hardware's cap."""
-    from dijit_gym.head import MOTORS, TICK_HZ
-    from dijit_gym.sim.servo import SERVOS
+    import dataclasses
 
-    expected = tuple(math.ceil(3 * SERVOS[m.servo].no_load_speed_dps / TICK_HZ) for m in MOTORS)
-    assert default_max_step() == expected
-    import hw_bridge.safety
+    from dijit_gym.sim import servo
 
-    assert not hasattr(hw_bridge.safety, "SERVO_SPEED_DPS")  # no copied list of speeds
+    mg90s = servo.SERVOS["MG90S"]
+    monkeypatch.setitem(servo.SERVOS, "MG90S", dataclasses.replace(mg90s, no_load_speed_dps=1200.0))
+    default_max_step.cache_clear()
+    try:
+        assert default_max_step()[MOTOR_INDEX["left_pan"]] == 60  # three ticks of 1200 deg/s at 60 Hz
+        assert default_max_step()[MOTOR_INDEX["neck_pan"]] == 19  # the other servos keep theirs
+    finally:
+        default_max_step.cache_clear()
 
 
 def test_values_inside_limits_and_cap_pass_unchanged():
