@@ -1,6 +1,6 @@
 """PPO fixation agents for DIJIT (stable-baselines3): train, save, load, predict.
 
-- `train(config, out_dir)`: SB3's PPO on `Dijit/Fixation-v0` (agents/train.py); `dijit train`.
+- `train(config, out_dir)`: SB3's PPO on `Dijit/Fixation-v1` (agents/train.py); `dijit train`.
 - `load_policy(path, env)`: a trained agent as a `predict()` policy for the evaluation harness.
 - `AgentConfig`, `PPOParams`, `preset(agent)`: what a run is, saved as config.json beside the model.
 

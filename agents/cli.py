@@ -39,7 +39,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
         help="train a PPO fixation agent (stable-baselines3)",
-        description="Train PPO on Dijit/Fixation-v0 and save model.zip, vecnormalize.pkl and config.json "
+        description="Train PPO on Dijit/Fixation-v1 and save model.zip, vecnormalize.pkl and config.json "
         "in --out. Defaults: the preset of --agent (agents/presets.py, docs/agents.md).",
     )
     p.add_argument("--agent", choices=("features", "pixels"), default=None, help="default: features")

@@ -10,8 +10,9 @@ import os
 
 from agents.config import AgentConfig
 from agents.wrappers import FEATURE_NORM_KEYS, ProtocolResets, ScaledFeatures, WideAmplitudes
+from dijit_gym import FIXATION_ID
 
-ENV_ID = "Dijit/Fixation-v0"
+ENV_ID = FIXATION_ID
 MONITOR_INFO_KEYS = ("left_error_deg", "right_error_deg")  # the last saccade's, per episode
 
 

@@ -61,7 +61,7 @@ def scaled_feature_space() -> spaces.Dict:
 
 
 class ScaledFeatures(gym.ObservationWrapper):
-    """The features agent's view: `scale_features` of a features-mode `Dijit/Fixation-v0`."""
+    """The features agent's view: `scale_features` of a features-mode `Dijit/Fixation-v1`."""
 
     def __init__(self, env: gym.Env):
         super().__init__(env)

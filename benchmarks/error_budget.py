@@ -1,71 +1,102 @@
 """Where the homography controller's error comes from: the protocol on variants of one build.
 
-Each variant switches servo imperfections off or on (deadband, backlash, potentiometer
-repeatability); the linkage and optics deviations stay. With `--load`, the build first gets the
-settings of shape_targets.py's "best" variant (load effects, off in every build today, with the
-scatter and play meant to go with them), and the variants switch the load effects off, all and
-each in turn. Prints JSON: mean primary and corrective error per eye.
-Usage: python benchmarks/error_budget.py [BUILD_SEED] [--load] (about 10 s a variant: each calibrates).
+Each cause of error the twin models beside the build's geometry (lens distortion, the servos'
+deadband, backlash and potentiometer repeatability, and the load effects: tilt preload, the
+amplitude-proportional landing error, the potentiometer track error, static friction) is switched
+on alone and off alone; the geometry deviations stay in every variant. Detection is the
+ground-truth projection throughout, so the figures are the physical causes', and one more run
+detects with ArUco as the protocol does by default. Prints JSON: per variant and eye, the mean
+primary error, per amplitude bin, and the mean after the corrective saccade.
+
+Usage: python benchmarks/error_budget.py [BUILD_SEED] [--causes NAME,...]
+(about 20 s a variant here: each calibrates afresh; all variants of one build: ~6 minutes).
 """
 
 import argparse
 import dataclasses
 import json
 import os
+import sys
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from shape_targets import VARIANTS, apply_settings, fresh_calibration_cache  # noqa: E402  (beside this script)
+from shape_targets import fresh_calibration_cache  # noqa: E402  (beside this script)
 
+from dijit_gym.camera_model import NO_DISTORTION  # noqa: E402
 from dijit_gym.evaluation.evaluate import evaluate  # noqa: E402
+from dijit_gym.evaluation.protocol import ProtocolConfig  # noqa: E402
 from dijit_gym.head import N_MOTORS  # noqa: E402
-from dijit_gym.sim.build import LOAD_EFFECT_RANGES, BuildParams  # noqa: E402
+from dijit_gym.sim.build import BuildParams  # noqa: E402
 
-SOURCES = ("deadband_deg", "backlash_deg", "repeatability_deg")
-
-
-def variant(build: BuildParams, keep: tuple[str, ...]) -> BuildParams:
-    off = {name: (0.0,) * N_MOTORS for name in SOURCES if name not in keep}
-    label = "+".join(k.removesuffix("_deg") for k in keep) or "none"
-    return dataclasses.replace(build, name=f"{build.name}-{label}", **off)
-
-
-def without_load_effect(build: BuildParams, effect: str) -> BuildParams:
-    """`build` with one load effect (a BuildParams field of LOAD_EFFECT_RANGES) switched off."""
-    return dataclasses.replace(build, name=f"{build.name}-no-{effect}", **{effect: (0.0,) * N_MOTORS})
-
-
-def _plans(base: BuildParams, load: bool) -> list[tuple[str, BuildParams]]:
-    if not load:
-        keeps = [(), ("deadband_deg",), ("backlash_deg",), ("repeatability_deg",), SOURCES]
-        return [("+".join(keep) or "no servo imperfections", variant(base, keep)) for keep in keeps]
-    loaded = apply_settings(base, VARIANTS["best"], "best")
-    on = [e for e in LOAD_EFFECT_RANGES if any(getattr(loaded, e))]
-    none = dataclasses.replace(loaded, name=f"{loaded.name}-none", **{e: (0.0,) * N_MOTORS for e in on})
-    plans = [("today's build", base), ("all load effects", loaded), ("no load effects", none)]
-    return plans + [(f"all but {e}", without_load_effect(loaded, e)) for e in on]
+# Each cause: the BuildParams fields that carry it (the lens: every eye's distortion).
+CAUSES = {
+    "lens": (),
+    "deadband": ("deadband_deg",),
+    "backlash": ("backlash_deg",),
+    "repeatability": ("repeatability_deg",),
+    "preload": ("preload",),
+    "overshoot": ("overshoot",),
+    "track": ("track_sd_deg",),
+    "breakaway": ("breakaway_deg",),
+}
 
 
-def main(seed: int, load: bool = False) -> dict:
-    out = {"build_seed": seed, "policy": "homography", "load_effects": load, "variants": {}}
+def without(build: BuildParams, causes, label: str) -> BuildParams:
+    """`build` with the given causes switched off, under a name of its own."""
+    changes = {field: (0.0,) * N_MOTORS for cause in causes for field in CAUSES[cause]}
+    if "lens" in causes:
+        changes["eyes"] = {cam: dataclasses.replace(eye, distortion=NO_DISTORTION) for cam, eye in build.eyes.items()}
+    return dataclasses.replace(build, name=f"{build.name}-{label}", **changes)
+
+
+def plans(base: BuildParams, causes: tuple[str, ...]) -> list[tuple[str, BuildParams, str]]:
+    """(label, build, detector) of every variant: all causes, none, each alone, all but each."""
+    out = [("all", base, "projection"), ("all, ArUco detection", base, "aruco")]
+    out.append(("none", without(base, tuple(CAUSES), "none"), "projection"))
+    for cause in causes:
+        others = tuple(c for c in CAUSES if c != cause)
+        out.append((f"{cause} alone", without(base, others, f"only-{cause}"), "projection"))
+        out.append((f"all but {cause}", without(base, (cause,), f"no-{cause}"), "projection"))
+    return out
+
+
+def main(seed: int, causes: tuple[str, ...] = tuple(CAUSES)) -> dict:
+    out = {"build_seed": seed, "policy": "homography", "variants": {}}
     with fresh_calibration_cache() as tmp:
-        for label, build in _plans(BuildParams.from_seed(seed), load):
-            report, _ = evaluate("homography", build=build, out_dir=os.path.join(tmp, build.name), progress=False)
+        for label, build, detector in plans(BuildParams.from_seed(seed), causes):
+            config = ProtocolConfig(repeat_positions=0, repeats=0, detector=detector)
+            where = os.path.join(tmp, f"{build.name}-{detector}")
+            report, _ = evaluate("homography", build=build, out_dir=where, config=config, progress=False)
             eyes = report["eyes"]
             out["variants"][label] = {
                 cam: {
                     "primary_mean_deg": eyes[cam]["primary"]["mean_deg"],
-                    "corrective_mean_deg": eyes[cam]["corrective"]["mean_deg"],
                     "primary_bins_deg": {k: v["mean_deg"] for k, v in eyes[cam]["primary"]["bins"].items()},
+                    "corrective_mean_deg": eyes[cam]["corrective"]["mean_deg"],
                 }
                 for cam in ("left", "right")
             }
     return out
 
 
+def _causes(text: str) -> tuple[str, ...]:
+    names = tuple(n for n in text.split(",") if n)
+    unknown = [n for n in names if n not in CAUSES]
+    if unknown or not names:
+        raise ValueError(f"--causes takes names among {', '.join(CAUSES)}, got {text!r}")
+    return names
+
+
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("seed", nargs="?", type=int, default=0, help="build seed (default 0)")
-    parser.add_argument("--load", action="store_true", help="with the load effects on, each switched off in turn")
+    parser.add_argument("--causes", default=",".join(CAUSES), help=f"which causes to vary: {', '.join(CAUSES)}")
     args = parser.parse_args()
-    print(json.dumps(main(args.seed, args.load), indent=2))
+    try:
+        chosen = _causes(args.causes)
+        if args.seed < 0:
+            raise ValueError(f"BUILD_SEED must be a non-negative integer, got {args.seed}")
+    except ValueError as exc:
+        print(f"error_budget: {exc}", file=sys.stderr)
+        sys.exit(2)
+    print(json.dumps(main(args.seed, chosen), indent=2))

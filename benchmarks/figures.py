@@ -3,7 +3,7 @@
 Sections (`--only A,B` runs some; the others keep their recorded values in the output file):
 - controller: homography and naive on builds 0, 1, 2 and the held-out builds 100-102, random
   on build 0; the paper's 175 trials, seed 0 (deterministic on a given machine).
-- error_budget: the homography on build 0 with servo imperfections switched on one at a time.
+- error_budget: the homography on build 0 with each cause of error alone and all but it.
 - bench: `dijit bench` (fair floors), with the C tick loop and with the numpy one.
 - calibration_bench: `benchmarks/bench_calibration.py` (calibration beside its floor, saccade time).
 - training_bench: `benchmarks/bench_training.py` (PPO training rate beside the env's own).
@@ -110,11 +110,17 @@ def _eye_figures(report: dict) -> dict:
     out = {}
     for cam in EYES:
         eye = report["eyes"][cam]
+        bins = eye["primary"]["bins"]
         out[cam] = {
             "primary_mean_deg": round(eye["primary"]["mean_deg"], 6),
+            "primary_frac_lt_1": round(eye["primary"]["frac_lt_1"], 6),
             "primary_frac_lt_2": round(eye["primary"]["frac_lt_2"], 6),
+            "fig5_ratio": round(bins["12+"]["mean_deg"] / bins["0-6"]["mean_deg"], 6),
             "corrective_mean_deg": round(eye["corrective"]["mean_deg"], 6),
+            "n_lost": int(eye.get("n_lost", 0)),
         }
+        if "out_of_range_plans" in report:
+            out[cam]["out_of_range_plans"] = int(report["out_of_range_plans"][cam])
     return out
 
 
@@ -142,10 +148,15 @@ def error_budget(work: Path) -> dict:
     import error_budget as budget
 
     result = budget.main(0)
-    names = {"no servo imperfections": "none", "deadband_deg": "deadband", "backlash_deg": "backlash"}
-    names |= {"repeatability_deg": "repeatability", "+".join(budget.SOURCES): "all"}
     variants = {
-        names[k]: {cam: round(v[cam]["primary_mean_deg"], 6) for cam in EYES} for k, v in result["variants"].items()
+        label: {
+            cam: {
+                "primary_mean_deg": round(v[cam]["primary_mean_deg"], 6),
+                "bins_deg": {b: round(m, 6) for b, m in v[cam]["primary_bins_deg"].items()},
+            }
+            for cam in EYES
+        }
+        for label, v in result["variants"].items()
     }
     return {"build_seed": 0, "variants": variants, "command": "python benchmarks/error_budget.py 0"}
 
@@ -425,17 +436,28 @@ def _verdict(section: dict, key: str) -> str:
 
 def controller_table(f: dict) -> str:
     rows = [
-        "| build | homography mean | homography < 2 deg | after corrective | naive mean | naive after corrective |",
-        "|---|---|---|---|---|---|",
+        "| build | homography mean | < 1 deg | < 2 deg | > 12 / < 6 deg bins | after corrective "
+        "| lost by ArUco | naive mean | naive after corrective |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for build in CONTROLLER_BUILDS:
         h, n = f["homography"][str(build)], f["naive"][str(build)]
         label = f"{build} (unseen by PPO)" if build in HELD_OUT_BUILDS else str(build)
+        lost = " / ".join(str(h[cam]["n_lost"]) for cam in EYES)
         rows.append(
-            f"| {label} | {_pair(h, 'primary_mean_deg')} deg | {_pct(h, 'primary_frac_lt_2')} % "
-            f"| {_pair(h, 'corrective_mean_deg')} deg | {_pair(n, 'primary_mean_deg')} deg "
-            f"| {_pair(n, 'corrective_mean_deg')} deg |"
+            f"| {label} | {_pair(h, 'primary_mean_deg')} deg | {_pct(h, 'primary_frac_lt_1')} % "
+            f"| {_pct(h, 'primary_frac_lt_2')} % | {_pair(h, 'fig5_ratio')}x | {_pair(h, 'corrective_mean_deg')} deg "
+            f"| {lost} | {_pair(n, 'primary_mean_deg')} deg | {_pair(n, 'corrective_mean_deg')} deg |"
         )
+    return "\n".join(rows)
+
+
+def error_budget_table(variants: dict) -> str:
+    """Mean primary error per amplitude bin and overall, left / right, for each variant."""
+    rows = ["| variant | < 6 deg | 6-12 deg | > 12 deg | all trials |", "|---|---|---|---|---|"]
+    for label, eyes in variants.items():
+        bins = [" / ".join(f"{eyes[cam]['bins_deg'][b]:.2f}" for cam in EYES) for b in ("0-6", "6-12", "12+")]
+        rows.append(f"| {label} | " + " | ".join(bins) + f" | {_pair(eyes, 'primary_mean_deg')} |")
     return "\n".join(rows)
 
 
@@ -511,11 +533,7 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
         "controller table": controller_table(figures["controller"]),
         "ppo table": ppo_table(ppo_f, figures["controller"]),
         "bench table": bench_table(bench),
-        "error budget": (
-            f"none {_pair(v['none'])} deg (1 deg motor steps, PWM quantisation, parallax, interpolation), "
-            f"deadband alone {_pair(v['deadband'])}, backlash alone {_pair(v['backlash'])}, potentiometer "
-            f"repeatability alone {_pair(v['repeatability'])}, all three {_pair(v['all'])}"
-        ),
+        "error budget": error_budget_table(v),
         "render floor": f"{bench['c']['pixels']['render_floor_ms_per_image']:.2f} ms per 84x84 image",
         "steps": (
             f"{bench['c']['features']['ticks_per_step']:.1f} ticks of 60 Hz on average, homing moves included);\n"

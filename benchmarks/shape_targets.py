@@ -1,11 +1,12 @@
 """The shape of the homography controller's error against the targets of issue 10, per build.
 
 Runs the paper's protocol (`evaluate("homography", ...)` and `evaluate("naive", ...)`) on each
-build, optionally as a variant with load effects switched on (`VARIANTS`, or `--set` for single
-values), and prints JSON: per build and eye, each target statistic, its band and whether it is met,
-and the same averaged over the builds. About 15 s a build here (each variant calibrates afresh).
+build as drawn, or as a variant (`VARIANTS`, or `--set` for single values per motor kind), and
+prints JSON: per build and eye, each target statistic, its band and whether it is met, and the
+same averaged over the builds. About a minute a build here with ArUco detection (each calibrates
+afresh); `--detector projection` is faster.
 
-Usage: python benchmarks/shape_targets.py BUILD... [--variant NAME] [--set KEY=VALUE ...]
+Usage: python benchmarks/shape_targets.py BUILD... [--variant NAME] [--detector D] [--set KEY=VALUE ...]
   BUILD: a build seed or 'nominal'; KEY: one of SETTINGS (a value per motor kind).
 """
 
@@ -21,6 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 from dijit_gym.evaluation.evaluate import evaluate  # noqa: E402
+from dijit_gym.evaluation.protocol import DETECTORS, ProtocolConfig  # noqa: E402
 from dijit_gym.evaluation.report import PAPER  # noqa: E402
 from dijit_gym.head import MOTORS  # noqa: E402
 from dijit_gym.sim.build import BuildParams, make_build, motor_kind, parse_build, per_motor  # noqa: E402
@@ -40,40 +42,11 @@ SETTINGS = {
     "repeatability_tilt_deg": ("repeatability_deg", "tilt"),
     "backlash_pan_deg": ("backlash_deg", "pan"),
 }
-# Named variants: settings applied on top of the build as drawn today.
-_NO_BREAKAWAY = {
-    "overshoot_pan": -0.05,
-    "overshoot_tilt": -0.05,
-    "preload_tilt": 0.7,
-    "track_pan_deg": 0.35,
-    "track_tilt_deg": 0.2,
-    "repeatability_pan_deg": 0.15,
-    "repeatability_tilt_deg": 0.07,
-    "backlash_pan_deg": 1.1,
-}
+# Named variants: settings applied on top of each build as drawn.
 VARIANTS = {
-    "today": {},
-    # The best combination found (build seeds 0, 3, 5, 8; values within build.LOAD_EFFECT_RANGES):
-    # moves land short by a share of their length (pan more than tilt), a repeatable potentiometer
-    # track error, gravity holding 70 % of the tilt play closed, static friction that ignores
-    # changes of target below 1.8 deg from rest, and the per-move scatter and pan play the next
-    # twin version would draw with them (tilt's scatter half of pan's; pan's play the gear train's).
-    "best": {
-        "overshoot_pan": -0.07,
-        "overshoot_tilt": -0.03,
-        "preload_tilt": 0.7,
-        "track_pan_deg": 0.25,
-        "track_tilt_deg": 0.15,
-        "repeatability_pan_deg": 0.15,
-        "repeatability_tilt_deg": 0.07,
-        "backlash_pan_deg": 1.0,
-        "breakaway_pan_deg": 1.8,
-        "breakaway_tilt_deg": 1.8,
-    },
-    # Without static friction: the error-vs-amplitude trend, but corrective saccades work too well.
-    "best-no-breakaway": _NO_BREAKAWAY,
-    # The frame's inertial overtravel in the play, with the tilt preload (it lowers the error).
-    "overtravel": {"overtravel_pan": 0.05, "overtravel_tilt": 0.05, "preload_tilt": 0.7},
+    "drawn": {},
+    # The frame's inertial overtravel in the play (zero in drawn builds: it lowers the error).
+    "overtravel": {"overtravel_pan": 0.05, "overtravel_tilt": 0.05},
 }
 # The paper's figures, as the evaluation report quotes them.
 PAPER_MEAN = {cam: PAPER["eyes"][cam]["primary"]["mean_deg"] for cam in ("left", "right")}
@@ -144,15 +117,16 @@ def fresh_calibration_cache():
                 os.environ["DIJIT_GYM_CACHE"] = before
 
 
-def run(builds: list, settings: dict, label: str) -> dict:
-    out = {"variant": label, "settings": settings, "builds": {}}
+def run(builds: list, settings: dict, label: str, detector: str = ProtocolConfig.detector) -> dict:
+    out = {"variant": label, "settings": settings, "detector": detector, "builds": {}}
+    config = ProtocolConfig(detector=detector)
     with fresh_calibration_cache() as tmp:
         for b in builds:
             build = apply_settings(make_build(b), settings, label)
             reports = {}
             for policy in ("homography", "naive"):
                 where = os.path.join(tmp, f"{build.name}-{policy}")
-                reports[policy], _ = evaluate(policy, build=build, out_dir=where, progress=False)
+                reports[policy], _ = evaluate(policy, build=build, out_dir=where, config=config, progress=False)
             stats = {cam: eye_statistics(reports["homography"], reports["naive"], cam) for cam in EYES}
             out["builds"][build.name] = {"build_id": build.build_id, "eyes": stats}
     out["mean_over_builds"] = _mean_over_builds(out["builds"])
@@ -184,7 +158,10 @@ def _setting(text: str) -> tuple[str, float]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("builds", nargs="+", help="build seeds or 'nominal'")
-    parser.add_argument("--variant", default="today", help=f"one of {sorted(VARIANTS)}")
+    parser.add_argument("--variant", default="drawn", help=f"one of {sorted(VARIANTS)}")
+    parser.add_argument(
+        "--detector", default=ProtocolConfig.detector, choices=DETECTORS, help="the protocol's detector"
+    )
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=f"KEY: {sorted(SETTINGS)}")
     args = parser.parse_args(argv)
     try:
@@ -199,7 +176,7 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"shape_targets: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps(run(builds, settings, label), indent=1))
+    print(json.dumps(run(builds, settings, label, args.detector), indent=1))
     return 0
 
 

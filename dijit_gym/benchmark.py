@@ -5,7 +5,9 @@ Floors: bare `mj_step` for the same simulated time (features mode), plus a bare 
 overhead the environment adds. A floor only means something if it does the same work under the
 same settings, so the render floor takes the env renderer's own (`floor_renderer`): no
 multisampling, shadows and reflections off, the head's own body hidden, a framebuffer of exactly
-one image of the env's size, the backdrop sampled as the env samples it, and the same llvmpipe
+one image of the env's frame size (with a distorting lens, the frame the env draws before it
+remaps it to the observation: its margin included, so the remap counts as the env's own work, like
+the sensor model), the backdrop sampled as the env samples it, and the same llvmpipe
 threading (Mesa fixes it per process; both are chosen by `dijit_gym.sim.render` for this width).
 It draws one image per pass, where the env draws both eyes in one stereo pass.
 
@@ -27,7 +29,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-import dijit_gym  # noqa: F401  (registers the ids)
+from dijit_gym import FIXATION_ID  # importing dijit_gym registers the ids
 from dijit_gym.sim.render import (
     HEAD_BODY_GROUP,
     _choose_rasterizer_threads,
@@ -56,7 +58,7 @@ class _EnvRunner:
     """One env taking random saccades (drawn beforehand: the policy's time is not the env's)."""
 
     def __init__(self, obs_mode: str, seed: int = 0):
-        self.env = gym.make("Dijit/Fixation-v0", obs_mode=obs_mode, build=1)
+        self.env = gym.make(FIXATION_ID, obs_mode=obs_mode, build=1)
         self.head = self.env.unwrapped.head
         self.pixels = obs_mode != "features"
         self.env.reset(seed=seed)
@@ -141,6 +143,13 @@ def _any_reflective(scene: mujoco.MjvScene) -> bool:
     return any(scene.geoms[i].reflectance > 0 for i in range(scene.ngeom))
 
 
+def render_frame_size(head, size: tuple[int, int]) -> tuple[int, int]:
+    """The size of each eye's frame the env draws for images of `size`: larger by the lens's
+    margin where the build's lens distorts (the frame is then remapped to `size`)."""
+    mx, my = head._lens(tuple(size)).margin
+    return (int(size[0]) + 2 * mx, int(size[1]) + 2 * my)
+
+
 class _Floors:
     """Bare MuJoCo doing the same physics and drawing the same frames, with nothing around it."""
 
@@ -182,7 +191,7 @@ class _Floors:
 
 def _measure(obs_mode: str, seconds: float, rounds: int) -> dict:
     runner = _EnvRunner(obs_mode)
-    floors = _Floors(runner.head.model, runner.env.unwrapped.obs_image_size)
+    floors = _Floors(runner.head.model, render_frame_size(runner.head, runner.env.unwrapped.obs_image_size))
     per_round = []
     for _ in range(rounds):
         if runner.pixels:

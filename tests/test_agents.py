@@ -16,7 +16,7 @@ from agents.presets import tiny  # noqa: E402
 
 
 def _env(obs_mode="features", **kwargs):
-    return gym.make("Dijit/Fixation-v0", obs_mode=obs_mode, build_seed=0, **kwargs)
+    return gym.make("Dijit/Fixation-v1", obs_mode=obs_mode, build_seed=0, **kwargs)
 
 
 def _observations(env, n=6, seed=3):

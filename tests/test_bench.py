@@ -66,8 +66,32 @@ def test_missed_targets_names_each_missed_target():
     assert benchmark.missed_targets({"pass": {"a": True}}) == []
 
 
+def _pinhole(seed: int):
+    """Build `seed` with its lenses made pinholes (the floor draws through MuJoCo's own camera)."""
+    import dataclasses
+
+    from dijit_gym.camera_model import NO_DISTORTION
+    from dijit_gym.sim import BuildParams
+
+    build = BuildParams.from_seed(seed)
+    eyes = {cam: dataclasses.replace(eye, distortion=NO_DISTORTION) for cam, eye in build.eyes.items()}
+    return dataclasses.replace(build, eyes=eyes)
+
+
+def test_the_floor_draws_the_frame_the_env_draws_before_its_lens_remap():
+    env = gym.make("Dijit/Fixation-v1", obs_mode="pixels", build=1)  # a distorting lens
+    try:
+        env.reset(seed=0)
+        head, size = env.unwrapped.head, env.unwrapped.obs_image_size
+        frame = benchmark.render_frame_size(head, size)
+        assert frame != size  # the margin the remap needs
+        assert head._renderers[size].render(head.data)["left"][0].shape == (frame[1], frame[0], 3)
+    finally:
+        env.close()
+
+
 def test_the_render_floor_has_the_envs_settings_and_draws_the_envs_picture():
-    env = gym.make("Dijit/Fixation-v0", obs_mode="pixels", build=1)
+    env = gym.make("Dijit/Fixation-v1", obs_mode="pixels", build=_pinhole(1))
     try:
         env.reset(seed=0)
         head = env.unwrapped.head

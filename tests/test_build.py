@@ -68,7 +68,7 @@ def test_a_realistic_build_breaks_every_ideal_assumption():
     c0 = head.camera_pose("left")[1]
     home = head.ground_truth()["joint_deg"]
     head.move(motor_vector(left_pan=25))
-    assert np.linalg.norm(head.camera_pose("left")[1] - c0) > 0.003  # optical centre moves
+    assert np.linalg.norm(head.camera_pose("left")[1] - c0) > 0.002  # optical centre moves (~3 mm)
     moved = head.ground_truth()["joint_deg"] - home
     assert abs(moved[0] - 25) > 1.0  # camera angle != motor angle
     assert abs(moved[1]) > 0.3  # panning drags tilt (cross-coupling)

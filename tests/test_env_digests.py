@@ -3,12 +3,14 @@ env was split into head + task + observation mode + action mapping.
 
 Each case runs seeded episodes with actions from a seeded generator (or a fixed script) and
 hashes, step by step, the observations (every key, raw bytes), reward, terminated, truncated and
-every number, flag and string in info (nested dicts included). The digests below were recorded on this repository
-at commit 23a46a3 (the env before its refactor onto `dijit_gym.tasks`; `git archive 23a46a3` into
-a scratch folder, this file copied in), MuJoCo 4.1.0 on x86-64, by running
+every number, flag and string in info (nested dicts included). The twin version 0 digests were
+recorded on this repository at commit 23a46a3 (the env before its refactor onto `dijit_gym.tasks`;
+`git archive 23a46a3` into a scratch folder, this file copied in), MuJoCo 4.1.0 on x86-64, by running
 `python tests/test_env_digests.py` there, which prints the table. They belong to the twin
 version named below: when the twin's behaviour changes on purpose (and TWIN_VERSION with it),
-re-record them the same way; when they change for any other reason, the env's behaviour changed.
+re-record them (the version 1 digests: on the commit that made it); when they change for any
+other reason, the env's behaviour changed. The two nominal-build cases kept their version 0
+digests through version 1 (the nominal build did not change).
 """
 
 from __future__ import annotations
@@ -28,12 +30,12 @@ SMALL = {"image_size": (64, 48), "obs_image_size": (16, 16)}
 # name: (env id, make kwargs, episodes as (reset seed or None, reset options or None))
 CASES = {
     "fixation_features": (
-        "Dijit/Fixation-v0",
+        "Dijit/Fixation-v1",
         {},
         [(0, None), (None, None), (None, None), (None, {"start": "previous"}), (7, None), (None, None)],
     ),
     "fixation_targets": (
-        "Dijit/Fixation-v0",
+        "Dijit/Fixation-v1",
         {"build": 2},
         [
             (3, {"target": {"amplitude_deg": 12.0, "direction_deg": 45.0}}),
@@ -42,49 +44,49 @@ CASES = {
             (None, {"target": {"amplitude_deg": 0.5}}),
         ],
     ),
-    "fixation_always": ("Dijit/Fixation-v0", {"corrective": "always"}, [(1, None), (None, None), (None, None)]),
-    "fixation_never": ("Dijit/Fixation-v0", {"corrective": "never"}, [(1, None), (None, None)]),
+    "fixation_always": ("Dijit/Fixation-v1", {"corrective": "always"}, [(1, None), (None, None), (None, None)]),
+    "fixation_never": ("Dijit/Fixation-v1", {"corrective": "never"}, [(1, None), (None, None)]),
     "fixation_nominal_threshold": (
-        "Dijit/Fixation-v0",
+        "Dijit/Fixation-v1",
         {"build": "nominal", "corrective_threshold_deg": 5.0},
         [(4, None), (None, None), (None, None)],
     ),
     "fixation_neck_absolute": (
-        "Dijit/Fixation-v0",
+        "Dijit/Fixation-v1",
         {"neck": True, "action_mode": "absolute", "max_delta_deg": 12.0},
         [(5, None), (None, {"start": "previous"})],
     ),
-    "fixation_pixels": ("Dijit/Fixation-v0", {"obs_mode": "pixels", **SMALL}, [(0, None), (None, None)]),
-    "fixation_both": ("Dijit/Fixation-v0", {"obs_mode": "both", **SMALL}, [(2, None)]),
-    "frames_features": ("Dijit/FixationFrames-v0", {}, [(0, None), (None, {"start": "previous"})]),
-    "frames_pixels": ("Dijit/FixationFrames-v0", {"obs_mode": "pixels", **SMALL}, [(1, None)]),
-    "head_both": ("Dijit/Head-v0", SMALL, [(0, None), (None, None)]),
+    "fixation_pixels": ("Dijit/Fixation-v1", {"obs_mode": "pixels", **SMALL}, [(0, None), (None, None)]),
+    "fixation_both": ("Dijit/Fixation-v1", {"obs_mode": "both", **SMALL}, [(2, None)]),
+    "frames_features": ("Dijit/FixationFrames-v1", {}, [(0, None), (None, {"start": "previous"})]),
+    "frames_pixels": ("Dijit/FixationFrames-v1", {"obs_mode": "pixels", **SMALL}, [(1, None)]),
+    "head_both": ("Dijit/Head-v1", SMALL, [(0, None), (None, None)]),
     # scripted: the left eye stays near a small target, the right one leaves it, so the corrective
     # saccade holds the left eye (corrective="if_needed")
     "fixation_hold_one_eye": (
-        "Dijit/Fixation-v0",
+        "Dijit/Fixation-v1",
         {"build": "nominal", "corrective_threshold_deg": 5.0},
         [(6, {"start": "home", "target": {"amplitude_deg": 2.0}})] * 2 + [(None, {"target": {"amplitude_deg": 3.0}})],
     ),
 }
 # fixed action sequences (cycled) where random ones would not reach a branch
 SCRIPTED = {"fixation_hold_one_eye": [(0.0, 0.0, 0.6, 0.6), (0.4, -0.4, -0.2, 0.3)]}
-MAX_STEPS = {"Dijit/FixationFrames-v0": 60, "Dijit/Head-v0": 12}  # saccade envs end by themselves
+MAX_STEPS = {"Dijit/FixationFrames-v1": 60, "Dijit/Head-v1": 12}  # saccade envs end by themselves
 
-RECORDED_TWIN_VERSION = 0
+RECORDED_TWIN_VERSION = 1
 DIGESTS = {
-    "fixation_always": "99b25f5f5621f0ee1e10e1dadf154fc6c417ced731209b5d465c6c28773e955a",
-    "fixation_both": "71fd89a3f689d0b284c33c1353238e1b52d63b8b6720c4981fc13b99a383859a",
-    "fixation_features": "f5255a2048317753cbdf1c4907f612ad6b2b3c2a3da976c8a870ec635d354928",
+    "fixation_always": "0fdfd1b72d44508c7210239954b676204b7e5602400bb62f7847cae1cccc456b",
+    "fixation_both": "71903c077141abc09c0f805b5eb9244a63aac02096213f3e6292a1d78603501a",
+    "fixation_features": "2d4a9d8e48fb395209c4836888ffae3377840f782776345edbd8cbbf6e0b0902",
     "fixation_hold_one_eye": "414226584ce9724f56eae79507d7ba0c74b61ef64ab069185c6b7f53c21bc695",
-    "fixation_neck_absolute": "deb9e0db77cf60ba6044b831983ea895028dc1957d39543916fb863660b053be",
-    "fixation_never": "4085c015ef252d7af6f0c01cae94738207a44dd52d8590097d728835fce1f9fd",
+    "fixation_neck_absolute": "5b12d1f7443ac07edbd07142c920aa6c60c97866350c446e9cca16eef279397b",
+    "fixation_never": "266796c7391018f1fe73e44a80d64b0be44c3736ab83df29468d43c712e69a01",
     "fixation_nominal_threshold": "f03d380ae3d6863ec616161576b6bdcb5a64e32edae4d23637fb581be584d3e0",
-    "fixation_pixels": "2fa28c36160d5104202dbe85852fcf36403802142669b63560470102a9411eb9",
-    "fixation_targets": "353a6781e537853eb6c170aa2e3dd3e94d42e319eda51d95dcbc2364ecd0eabf",
-    "frames_features": "04dc9123e3672898b0ade246b63f69c6a427e99e7605e39b4fc7776f4456df2c",
-    "frames_pixels": "121cfde593f7acf9962eb28907992fba0b6cf9f523f5f37513838df95e16dc32",
-    "head_both": "8243b7387ccd53bcf54c6f34201da8c05240ec0af24e58ff6119f7e9693f48ff",
+    "fixation_pixels": "6621438604e1e9194ec295126aea49ce09e188cf6d1b3e29aa56b4f3f042063a",
+    "fixation_targets": "df1db8a2aa600b023c455f57d22d5d8fcda9dac4dec071feec992f7d4b1bdf65",
+    "frames_features": "985a666e733262e3c5c3e3094793ff4a18cf51ad43c24f729b4462def4dcfade",
+    "frames_pixels": "24f4677a9c0f3af78818385780d9c058ba2482c06553cba5a6f27a41e0afebef",
+    "head_both": "ddc06ae9d40d50fc298b15ce027d57f277320006f533bb1c45fdeba5c98d0542",
 }
 
 

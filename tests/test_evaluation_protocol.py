@@ -1,6 +1,7 @@
 """The evaluation harness on the real env: reproducible, the paper's corrective rule, the CLI's files."""
 
 import argparse
+import dataclasses
 import json
 
 import gymnasium as gym
@@ -16,11 +17,11 @@ from dijit_gym.evaluation import ProtocolConfig, run_protocol
 from dijit_gym.evaluation.policies import make_policy
 from dijit_gym.head import CAMERAS
 
-SMALL = ProtocolConfig(n_home=6, n_previous=4, repeat_positions=2, repeats=3, seed=5)
+SMALL = ProtocolConfig(n_home=6, n_previous=4, repeat_positions=2, repeats=3, seed=5, detector="projection")
 
 
 def _run(policy_cls, config=SMALL, build=1):
-    env = gym.make("Dijit/Fixation-v0", build_seed=build, corrective="if_needed")
+    env = gym.make("Dijit/Fixation-v1", build_seed=build, corrective="if_needed")
     try:
         return run_protocol(env, policy_cls.from_env(env), config)
     finally:
@@ -30,7 +31,7 @@ def _run(policy_cls, config=SMALL, build=1):
 def test_the_harness_reproduces_its_own_numbers_for_a_fixed_seed():
     a, b = _run(NaiveSaccadePolicy), _run(NaiveSaccadePolicy)
     assert a.trials == b.trials and a.repeatability == b.repeatability
-    c = _run(NaiveSaccadePolicy, ProtocolConfig(n_home=6, n_previous=4, repeat_positions=2, repeats=3, seed=6))
+    c = _run(NaiveSaccadePolicy, dataclasses.replace(SMALL, seed=6))
     assert c.trials != a.trials
 
 
@@ -99,7 +100,7 @@ def test_evaluate_command_calibrates_first_and_writes_report_table_and_plot(tmp_
         ]
     )
     assert args.func(args) == 0
-    assert len(list((tmp_path / "cache" / "calibrations").glob("seed2-*_320x216.json"))) == 1
+    assert len(list((tmp_path / "cache" / "calibrations").glob("seed2-*_320x216_twin*.json"))) == 1
     doc = json.loads((out / "report.json").read_text())
     assert doc["policy"] == "homography" and doc["build_seed"] == 2 and doc["trials"] == 7
     for cam in ("left", "right"):

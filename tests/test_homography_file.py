@@ -69,7 +69,8 @@ def test_damaged_files_are_refused(tmp_path, calibration):
 def test_the_default_place_is_a_per_user_cache_named_by_build(tmp_path, monkeypatch):
     monkeypatch.setenv("DIJIT_GYM_CACHE", str(tmp_path))
     path = default_calibration_path("seed3/abc", (640, 432))
-    assert path == tmp_path / "calibrations" / "seed3_abc_640x432.json"
+    assert path == tmp_path / "calibrations" / "seed3_abc_640x432.json"  # a real head's: no twin version
+    assert default_calibration_path("seed3/abc", (640, 432), 1).name == "seed3_abc_640x432_twin1.json"
     monkeypatch.delenv("DIJIT_GYM_CACHE")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert default_calibration_path("nominal-1", (84, 84)).parent == tmp_path / "xdg" / "dijit-gym" / "calibrations"

@@ -13,7 +13,7 @@ from dijit_gym.camera_model import NO_DISTORTION, CameraIntrinsics, angle_from_c
 from dijit_gym.head import CAMERAS
 from dijit_gym.markers import BOARD, board_corners_local, charuco_board, detect_target
 from dijit_gym.sim import SimHead
-from dijit_gym.sim.build import STRONGEST_DISTORTIONS, BuildParams, EyeBuild
+from dijit_gym.sim.build import DISTORTION_RANGE, STRONGEST_DISTORTIONS, BuildParams, EyeBuild
 from dijit_gym.sim.lens import LensMaps
 from dijit_gym.sim.render import BinocularRenderer
 
@@ -23,6 +23,11 @@ LENS = (-0.08, 0.01, 0.001, -0.001, 0.0)  # k1, k2, p1, p2, k3: barrel, within t
 def with_lens(build: BuildParams, distortion=LENS) -> BuildParams:
     eyes = {cam: dataclasses.replace(eye, distortion=distortion) for cam, eye in build.eyes.items()}
     return dataclasses.replace(build, name=f"{build.name}-lens", eyes=eyes)
+
+
+def without_lens(build: BuildParams) -> BuildParams:
+    """`build` with pinhole lenses, under its own name (a drawn build's other parameters kept)."""
+    return dataclasses.replace(with_lens(build, NO_DISTORTION), name=build.name)
 
 
 def quiet_head(build, **kwargs) -> SimHead:
@@ -78,13 +83,15 @@ def test_angle_from_center_undoes_the_lens(lens_intrinsics):
     )
 
 
-def test_zero_distortion_keeps_every_build_id():
-    # ids of these builds before lenses could distort (computed on the commit before this change)
-    assert BuildParams.nominal().build_id == "nominal-416cbb4d22"
-    assert BuildParams.from_seed(0).build_id == "seed0-14886b9d4d"
-    assert BuildParams.from_seed(5).build_id == "seed5-f7a48a0307"
-    seed0 = BuildParams.from_seed(0)
-    assert all(eye.distortion == NO_DISTORTION for eye in seed0.eyes.values())
+def test_builds_draw_their_lens_within_the_ranges_and_nominal_has_none():
+    assert BuildParams.nominal().build_id == "nominal-416cbb4d22"  # as before lenses could distort
+    assert all(eye.distortion == NO_DISTORTION for eye in BuildParams.nominal().eyes.values())
+    drawn = np.array([eye.distortion for s in range(12) for eye in BuildParams.from_seed(s).eyes.values()])
+    for column, key in enumerate(("k1", "k2", "p1", "p2")):
+        lo, hi = DISTORTION_RANGE[key]
+        assert lo <= drawn[:, column].min() < drawn[:, column].max() <= hi, key
+    assert not drawn[:, 4].any()  # k3 stays 0
+    seed0 = without_lens(BuildParams.from_seed(0))
     lens = with_lens(seed0)
     renamed = dataclasses.replace(lens, name="seed0")
     assert renamed.build_id != seed0.build_id  # a distorting lens is part of the unit's identity
@@ -131,7 +138,7 @@ def test_rendered_board_corners_land_where_project_says():
     """The board, rendered through the lens, is detected where `project` puts its corners; the same
     build rendered as a pinhole (the remap skipped) is not."""
     build = BuildParams.from_seed(3)
-    lens_head, pinhole_head = quiet_head(with_lens(build)), quiet_head(build)
+    lens_head, pinhole_head = quiet_head(with_lens(build)), quiet_head(without_lens(build))
     try:
         for head in (lens_head, pinhole_head):
             head.scene.show_board(True, distance_m=0.9)
@@ -208,7 +215,7 @@ def test_the_margin_render_is_the_same_camera_over_a_wider_field():
 
 
 def test_zero_distortion_renders_as_before():
-    head = quiet_head(1, image_size=(96, 64))
+    head = quiet_head(without_lens(BuildParams.from_seed(1)), image_size=(96, 64))
     try:
         assert head._lens((96, 64)).identity and head._renderer((96, 64)).margin == (0, 0)
         head.scene.show_board(True, distance_m=0.9)
@@ -219,8 +226,8 @@ def test_zero_distortion_renders_as_before():
 
 
 def _rollout_digest(obs_mode: str, build, steps: int = 4) -> str:
-    """sha256 (16 hex) of a seeded Dijit/Fixation-v0 rollout's observations and rewards."""
-    env = gym.make("Dijit/Fixation-v0", obs_mode=obs_mode, build=build)
+    """sha256 (16 hex) of a seeded Dijit/Fixation-v1 rollout's observations and rewards."""
+    env = gym.make("Dijit/Fixation-v1", obs_mode=obs_mode, build=build)
     digest = hashlib.sha256()
     try:
         obs, _ = env.reset(seed=11)
@@ -239,32 +246,14 @@ def _rollout_digest(obs_mode: str, build, steps: int = 4) -> str:
 
 
 # Made by running this same rollout (copied into a script) on a checkout of d17bf1c, the commit
-# before lens distortion existed, with that checkout first on PYTHONPATH (same venv; the pixels
-# through Mesa llvmpipe and EGL).
-PRISTINE_FEATURES = {0: "39c18823a438686a", "nominal": "ed1dcc547feb0a9d"}
-PRISTINE_PIXELS = "3d851f3464bbc73d"  # obs_mode="pixels", build 1
-# Another Mesa or LLVM may round some pixels differently: the digest holds only for this one.
-PRISTINE_RENDERER = "llvmpipe (LLVM 15.0.6, 256 bits) | 4.5 (Compatibility Profile) Mesa 22.3.6"
+# before lens distortion existed, with that checkout first on PYTHONPATH (same venv). The nominal
+# build is the same unit in every twin version; seeded builds draw their lenses since version 1
+# (their episodes are held by tests/test_env_digests.py).
+PRISTINE_NOMINAL_FEATURES = "ed1dcc547feb0a9d"
 
 
-@pytest.mark.parametrize("build", [0, "nominal"])
-def test_zero_distortion_features_rollout_is_bit_identical_to_before(build):
-    assert _rollout_digest("features", build) == PRISTINE_FEATURES[build]
-
-
-def test_zero_distortion_pixels_rollout_is_bit_identical_to_before():
-    digest = _rollout_digest("pixels", 1)
-    from OpenGL import GL
-
-    renderer = quiet_head(1, image_size=(16, 16))
-    try:
-        renderer.capture()  # makes its GL context current
-        name = " | ".join(GL.glGetString(key).decode(errors="replace") for key in (GL.GL_RENDERER, GL.GL_VERSION))
-    finally:
-        renderer.close()
-    if name != PRISTINE_RENDERER:
-        pytest.skip(f"the pixel digest was made on {PRISTINE_RENDERER}; this GL is {name}")
-    assert digest == PRISTINE_PIXELS
+def test_the_nominal_build_without_distortion_rolls_out_as_before_lenses_existed():
+    assert _rollout_digest("features", "nominal") == PRISTINE_NOMINAL_FEATURES
 
 
 def test_the_naive_controller_undoes_the_lens(lens_intrinsics):

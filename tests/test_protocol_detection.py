@@ -23,7 +23,7 @@ BLINDING = OpticalSettings(focus_m=0.05)
 
 def _env(detector: str, **kwargs):
     return gym.make(
-        "Dijit/Fixation-v0", build_seed=2, corrective="if_needed", head_kwargs={"target_detector": detector}, **kwargs
+        "Dijit/Fixation-v1", build_seed=2, corrective="if_needed", head_kwargs={"target_detector": detector}, **kwargs
     )
 
 
@@ -34,7 +34,7 @@ def _naive(env):
 
 
 def test_detector_is_one_of_the_named_choices():
-    assert ProtocolConfig().detector == "projection"  # today's default, unchanged
+    assert ProtocolConfig().detector == "aruco"  # as on the real head (twin version 1 on)
     with pytest.raises(ValueError, match="detector must be one of projection, aruco, got 'bogus'"):
         ProtocolConfig(detector="bogus")
 
@@ -42,7 +42,7 @@ def test_detector_is_one_of_the_named_choices():
 def test_projection_loses_nothing_and_keeps_the_figures_over_every_trial():
     env = _env("projection")
     try:
-        records = run_trials(env, _naive(env), ProtocolConfig(**FEW))
+        records = run_trials(env, _naive(env), ProtocolConfig(**FEW, detector="projection"))
     finally:
         env.close()
     summary = trial_summary(records)
@@ -95,12 +95,13 @@ def test_a_blinded_eye_loses_every_target_at_the_start_and_is_left_out(tmp_path)
     assert "Target detection: aruco." in table
 
 
-def _position_at_pixel(head, cam: str, u: float, v: float, depth_m: float) -> np.ndarray:
-    """The world point `depth_m` along the true ray of pixel (u, v) in `cam` (a pinhole build)."""
+def _position_at_pixel(head, cam: str, u: float, v: float, depth_m: float, *, pinhole: bool = False) -> np.ndarray:
+    """The world point at depth `depth_m` on the true ray of pixel (u, v) in `cam`, the lens's
+    distortion undone (`pinhole=True`: ignored, for a pixel far outside the image)."""
     k = head.true_intrinsics(cam)
     rot, centre = head.camera_pose(cam)
-    ray = np.array([(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0])
-    return centre + depth_m * rot @ ray
+    ray = np.array([(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0]) if pinhole else k.ray([u, v])
+    return centre + depth_m * rot @ (ray / ray[2])
 
 
 @pytest.mark.parametrize("detector", ["projection", "aruco"])
@@ -115,14 +116,14 @@ def test_a_marker_cut_by_the_image_border_is_lost_by_aruco_only(detector):
         env.reset(seed=0)
         head = env.unwrapped.head
         k = head.true_intrinsics("left")
-        assert not k.is_distorted  # today's builds: a pinhole, so the ray above is exact
+        assert k.is_distorted  # a drawn build's lens: the ray above undoes it
         edge = _position_at_pixel(head, "left", 4.0, k.cy, 0.8)
         obs, _ = env.reset(options={"start": "home", "target": {"position": edge.tolist()}})
         seen = bool(obs["target_visible"][0] > 0.5)
         lost = lost_eyes(env, {"left": seen, "right": True})
         assert seen == (detector == "projection")
         assert lost["left"] == (detector == "aruco") and not lost["right"]
-        outside = _position_at_pixel(head, "left", -300.0, k.cy, 0.8)
+        outside = _position_at_pixel(head, "left", -300.0, k.cy, 0.8, pinhole=True)
         obs, _ = env.reset(options={"start": "home", "target": {"position": outside.tolist()}})
         assert obs["target_visible"][0] == 0
         assert lost_eyes(env, {"left": False, "right": True}) == {"left": False, "right": False}

@@ -1,6 +1,6 @@
 """The servo and linkage effects that make landing errors depend on the move (BuildParams' preload,
-overtravel, overshoot, track_sd_deg, breakaway_deg): off in every build today, bit for bit, and
-each doing what it claims on one servo when switched on."""
+overtravel, overshoot, track_sd_deg, breakaway_deg): drawn per seeded build within their ranges
+(twin version 1), none on the nominal build, and each doing what it claims on one servo."""
 
 import dataclasses
 import hashlib
@@ -9,65 +9,63 @@ import numpy as np
 import pytest
 
 from conftest import motor_vector
-from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_INDEX, MOTOR_LO
+from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_INDEX, MOTOR_LO, MOTORS, N_MOTORS
 from dijit_gym.sim import BuildParams, SimHead
-from dijit_gym.sim import build as build_module
+from dijit_gym.sim.build import LOAD_EFFECT_RANGES, motor_kind, per_motor
 from dijit_gym.sim.tick_loop import c_kernel_available
 
-# Looked up when used, so that the freeze tests also run (and pass) on a checkout without them.
-LOAD_EFFECT_RANGES = getattr(build_module, "LOAD_EFFECT_RANGES", {})
-per_motor = getattr(build_module, "per_motor", None)
 LEFT_PAN, LEFT_TILT = MOTOR_INDEX["left_pan"], MOTOR_INDEX["left_tilt"]
-# Made on /work/pristine (main before these effects existed) with
-# `BuildParams.from_seed(s).build_id` and `BuildParams.nominal().build_id`.
-PRISTINE_IDS = {
-    0: "seed0-14886b9d4d",
-    1: "seed1-69e2c069e6",
-    2: "seed2-db0259d7f6",
-    7: "seed7-5e160c621a",
-    "nominal": "nominal-416cbb4d22",
-}
-# `_rollout_digest(...)` on /work/pristine (MuJoCo 3.x wheel of the project's venv, x86-64), with
-# both tick loops: what today's twin does, to the bit.
-PRISTINE_ROLLOUT_DIGEST = "bd04f04a1ec1a3d8"
+# The nominal build is the same unit in every twin version: made on the commit before these
+# effects existed (twin version 0) with `BuildParams.nominal().build_id` and, with both tick loops,
+# `_rollout_digest(...)` (commit a1c4d37, MuJoCo wheel of the project's venv, x86-64).
+NOMINAL_ID = "nominal-416cbb4d22"
+NOMINAL_ROLLOUT_DIGEST = "481470ad01d25142"
 
 
 def _rollout_digest(tick_loop: str) -> str:
     h = hashlib.sha256()
-    for build in ("nominal", 2):
-        head = SimHead(build, seed=5, tick_loop=tick_loop)
-        rng = np.random.default_rng(3)
-        for i in range(8):
-            head.send_motor_command(np.clip(MOTOR_HOME + rng.integers(-20, 21, 9), MOTOR_LO, MOTOR_HI))
-            state = head.tick() if i % 3 == 2 else head.settle(max_ticks=40)
-            row = [head.data.qpos, head.data.qvel, state.imu_euler_deg.ravel(), head.ground_truth()["servo_output_deg"]]
-            h.update(np.concatenate(row).tobytes())
-        head.close()
+    head = SimHead("nominal", seed=5, tick_loop=tick_loop)
+    rng = np.random.default_rng(3)
+    for i in range(8):
+        head.send_motor_command(np.clip(MOTOR_HOME + rng.integers(-20, 21, 9), MOTOR_LO, MOTOR_HI))
+        state = head.tick() if i % 3 == 2 else head.settle(max_ticks=40)
+        row = [head.data.qpos, head.data.qvel, state.imu_euler_deg.ravel(), head.ground_truth()["servo_output_deg"]]
+        h.update(np.concatenate(row).tobytes())
+    head.close()
     return h.hexdigest()[:16]
 
 
-def test_every_build_today_has_the_effects_off_and_keeps_its_id():
-    for key, build_id in PRISTINE_IDS.items():
-        build = BuildParams.nominal() if key == "nominal" else BuildParams.from_seed(key)
-        for field in LOAD_EFFECT_RANGES:
-            assert not any(getattr(build, field)), (key, field)
-        assert build.build_id == build_id
-    for seed in range(3, 40):  # no seed draws them yet
+def test_seeded_builds_draw_every_effect_within_its_range_and_nominal_has_none():
+    nominal = BuildParams.nominal()
+    assert nominal.build_id == NOMINAL_ID
+    assert not any(any(getattr(nominal, field)) for field in LOAD_EFFECT_RANGES)
+    draws = {field: [] for field in LOAD_EFFECT_RANGES}
+    for seed in range(20):
         build = BuildParams.from_seed(seed)
-        assert not any(any(getattr(build, field)) for field in LOAD_EFFECT_RANGES)
+        for field, ranges in LOAD_EFFECT_RANGES.items():
+            values = getattr(build, field)
+            for spec, value in zip(MOTORS, values, strict=True):
+                lo, hi = ranges[motor_kind(spec.name)]
+                assert lo <= value <= hi, (seed, field, spec.name)
+            draws[field].append(values)
+    for field, ranges in LOAD_EFFECT_RANGES.items():  # each unit its own, where a range is open
+        spread = np.ptp(np.asarray(draws[field]), axis=0)
+        for spec, width in zip(MOTORS, spread, strict=True):
+            lo, hi = ranges[motor_kind(spec.name)]
+            assert (width > 0.3 * (hi - lo)) if hi > lo else width == 0, (field, spec.name)
 
 
 NEEDS_KERNEL = pytest.mark.skipif(not c_kernel_available(), reason="the C tick loop was not built")
 
 
 @pytest.mark.parametrize("tick_loop", ["python", pytest.param("c", marks=NEEDS_KERNEL)])
-def test_a_short_rollout_is_bit_identical_to_the_twin_before_these_effects(tick_loop):
-    assert _rollout_digest(tick_loop) == PRISTINE_ROLLOUT_DIGEST
+def test_the_nominal_build_moves_as_in_twin_version_0(tick_loop):
+    assert _rollout_digest(tick_loop) == NOMINAL_ROLLOUT_DIGEST
 
 
 def test_switching_an_effect_on_changes_the_build_id():
     base = BuildParams.from_seed(0)
-    on = dataclasses.replace(base, overshoot=per_motor(pan=-0.03))
+    on = dataclasses.replace(base, overshoot=per_motor(pan=-0.03, tilt=-0.01))
     assert on.build_id != base.build_id and on.name == base.name
 
 
@@ -87,11 +85,13 @@ def test_out_of_range_effects_are_rejected_naming_the_range(field, value):
 
 
 def _head(**effects) -> SimHead:
-    """Build seed 0 with `effects` on (and, for `exact=True`, no potentiometer scatter)."""
+    """Build seed 0 with its drawn load effects off and `effects` on (and, for `exact=True`, no
+    potentiometer scatter)."""
     exact = effects.pop("exact", False)
     if exact:
         effects["repeatability_deg"] = (0.0,) * len(MOTOR_HOME)
-    build = dataclasses.replace(BuildParams.from_seed(0), name="effects", **effects)
+    off = {field: (0.0,) * N_MOTORS for field in LOAD_EFFECT_RANGES}
+    build = dataclasses.replace(BuildParams.from_seed(0), name="effects", **{**off, **effects})
     return SimHead(build, seed=0, imu_noise=False, sensor_noise=False)
 
 
@@ -115,7 +115,7 @@ def test_overshoot_moves_the_landing_in_proportion_to_the_move():
 
 
 def test_overtravel_throws_the_output_ahead_within_the_play_by_a_share_of_the_move():
-    head = _head(overtravel=per_motor(pan=0.06))
+    head = _head(overtravel=per_motor(pan=0.06), backlash_deg=per_motor(pan=1.75, tilt=0.7))
     width = head.build.backlash_deg[LEFT_PAN]  # 1.75 deg: a 0.06 throw fills it on a 30 deg move
     lead = {a: (lambda t: t["output"] - t["shaft"])(_land(head, -10, -10 + a)) for a in (3, 10, 20, 40)}
     assert lead[3] < 0 < lead[20] and lead[3] < lead[10] < lead[20] < width / 2  # the longer, the further

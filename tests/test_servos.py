@@ -60,7 +60,25 @@ def _settle_from(head: SimHead, start: int, target: int) -> dict:
     return head.ground_truth()
 
 
-def test_deadband_and_backlash_depend_on_the_approach_direction(real_head):
+@pytest.fixture(scope="module")
+def play_head():
+    """Build seed 1 with its load effects off and 1.5 deg of pan play (wider than drawn, so that the
+    servo's small overshoot does not take it all back): deadband and backlash decide the landing."""
+    import dataclasses
+
+    from dijit_gym.head import N_MOTORS
+    from dijit_gym.sim import BuildParams, SimHead
+    from dijit_gym.sim.build import LOAD_EFFECT_RANGES, per_motor
+
+    off = {field: (0.0,) * N_MOTORS for field in LOAD_EFFECT_RANGES}
+    play = per_motor(pan=1.5, tilt=0.7, roll=0.7, neck=1.0)
+    head = SimHead(dataclasses.replace(BuildParams.from_seed(1), name="play", backlash_deg=play, **off))
+    yield head
+    head.close()
+
+
+def test_deadband_and_backlash_depend_on_the_approach_direction(play_head):
+    real_head = play_head
     deadband = real_head.build.deadband_deg[LEFT_PAN]
     backlash = real_head.build.backlash_deg[LEFT_PAN]
     assert deadband > 0.3 and backlash > 0.5
@@ -89,7 +107,8 @@ def test_play_operator_is_backlash():
     assert trace == pytest.approx([0.0, 1.5, 1.5, 1.5, 1.0, 1.0])
 
 
-def test_a_change_inside_the_deadband_does_not_move_the_servo(real_head):
+def test_a_change_inside_the_deadband_does_not_move_the_servo(play_head):
+    real_head = play_head
     real_head.reset(seed=0, motor_values=motor_vector(left_pan=0))
     real_head.move(motor_vector(left_pan=10))
     before = real_head.ground_truth()["servo_shaft_deg"][LEFT_PAN]

@@ -19,18 +19,20 @@ SMALL_GRID = {"step_deg": 10, "pan_range": (-10, 10), "tilt_range": (-10, 10)}
 def test_the_env_ids_carry_the_twin_version():
     for name in ("Fixation", "FixationFrames", "Head"):
         gym.spec(f"Dijit/{name}-v{sim.TWIN_VERSION}")  # bump the ids with the version
+        with pytest.raises(gym.error.Error, match=f"v{sim.TWIN_VERSION}"):  # old ids point to the new
+            gym.make(f"Dijit/{name}-v{sim.TWIN_VERSION - 1}")
 
 
 @pytest.fixture(scope="module")
 def env():
-    env = gym.make("Dijit/Fixation-v0", build_seed=2, corrective="never")
+    env = gym.make("Dijit/Fixation-v1", build_seed=2, corrective="never")
     yield env
     env.close()
 
 
 def test_a_simulated_head_has_the_twin_version_a_hardware_head_none(env):
     head = env.unwrapped.head
-    assert head.twin_version == sim.TWIN_VERSION == 0
+    assert head.twin_version == sim.TWIN_VERSION == 1
     assert sim.twin_version_of(head) == sim.TWIN_VERSION
     assert sim.twin_version_of(object()) is None  # not a simulated head: no twin version
 
@@ -62,12 +64,15 @@ def test_a_calibration_records_the_twin_version_it_was_taken_on(calibration_file
     assert doc["calibration"]["twin_version"] == sim.TWIN_VERSION
 
 
-def test_an_old_calibration_file_without_a_twin_version_is_used_as_before(env, calibration_file, tmp_path):
+def test_an_old_calibration_file_without_a_twin_version_reads_as_version_0_and_is_refused(
+    env, calibration_file, tmp_path
+):
+    from baselines.homography.calibration_file import CalibrationMismatchError
     from baselines.homography.policy import HomographySaccadePolicy
 
     old = _edit_calibration(calibration_file, tmp_path / "old.json", lambda c: c.pop("twin_version", None))
-    policy = HomographySaccadePolicy.from_env(env, path=old, calibrate_if_missing=False)
-    assert policy.calibration.build_id == env.unwrapped.head.build_id
+    with pytest.raises(CalibrationMismatchError, match="twin version 0"):
+        HomographySaccadePolicy.from_env(env, path=old, calibrate_if_missing=False)
 
 
 def test_a_calibration_of_another_twin_version_is_refused_naming_file_versions_and_fix(env, calibration_file, tmp_path):
@@ -141,7 +146,7 @@ def _edit_agent(agent_dir, tmp_path, edit):
 
 @pytest.fixture(scope="module")
 def agent_env():
-    env = gym.make("Dijit/Fixation-v0", build_seed=0)
+    env = gym.make("Dijit/Fixation-v1", build_seed=0)
     yield env
     env.close()
 
@@ -151,13 +156,13 @@ def test_an_agent_records_the_twin_version_it_was_trained_on(agent_dir):
     assert doc["summary"]["twin_version"] == sim.TWIN_VERSION and doc["summary"]["status"] == "done"
 
 
-def test_an_old_agent_without_a_twin_version_loads(agent_dir, agent_env, tmp_path):
-    from agents import load_policy
+def test_an_old_agent_without_a_twin_version_reads_as_version_0_and_is_refused(agent_dir, agent_env, tmp_path):
+    from agents import AgentFileError, load_policy
 
     old = _edit_agent(agent_dir, tmp_path, lambda s: s.pop("twin_version", None))
-    policy = load_policy(old, agent_env)
-    obs, _ = agent_env.reset(seed=0)
-    assert policy.predict(obs)[0].shape == (4,)
+    with pytest.raises(AgentFileError, match="twin version 0"):
+        load_policy(old, agent_env)
+    assert load_policy(old).predict(agent_env.reset(seed=0)[0])[0].shape == (4,)  # no env: nothing to compare
 
 
 def test_an_agent_of_another_twin_version_is_refused_naming_file_versions_and_fix(agent_dir, agent_env, tmp_path):
@@ -208,11 +213,13 @@ def test_a_report_records_the_twin_version_it_was_measured_on(report_path):
     assert load_report(report_path)["twin_version"] == sim.TWIN_VERSION
 
 
-def test_an_old_report_without_a_twin_version_loads_as_version_0(report_path, tmp_path):
+def test_an_old_report_without_a_twin_version_reads_as_version_0(report_path, tmp_path):
     from dijit_gym.evaluation.report import load_report
 
     old = _edit_report(report_path, tmp_path / "old.json", lambda d: d.pop("twin_version", None))
-    assert load_report(old)["policy"] == "naive"
+    with pytest.raises(ValueError, match="twin version 0"):
+        load_report(old)
+    assert load_report(old, twin_version=0)["policy"] == "naive"
 
 
 def test_a_report_of_another_twin_version_is_refused_naming_file_versions_and_fix(report_path, tmp_path):

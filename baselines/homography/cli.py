@@ -79,11 +79,12 @@ def positive_seconds(text: str) -> float:
 def run(args) -> int:
     import gymnasium as gym
 
-    import dijit_gym  # noqa: F401  (registers the ids)
     from baselines.homography.calibration import CalibrationConfig, calibrate
     from baselines.homography.calibration_file import default_calibration_path, save_calibration
+    from dijit_gym import FIXATION_ID  # importing dijit_gym registers the ids
     from dijit_gym.atomic import check_output_dir, check_output_file
     from dijit_gym.evaluation.cli import build_of, hardware_env_kwargs
+    from dijit_gym.sim import twin_version_of
 
     config = CalibrationConfig(
         step_deg=args.step_deg, pan_range=tuple(args.pan_range), tilt_range=tuple(args.tilt_range)
@@ -95,11 +96,12 @@ def run(args) -> int:
         check_output_dir(args.save_images, "image folder", replaceable=lambda _: True)
     build = build_of(args)
     build_kw = {} if env_kw else ({"build": build} if isinstance(build, str) else {"build_seed": build})
-    env = gym.make("Dijit/Fixation-v0", image_size=tuple(args.image_size), backend=args.backend, **build_kw, **env_kw)
+    env = gym.make(FIXATION_ID, image_size=tuple(args.image_size), backend=args.backend, **build_kw, **env_kw)
     try:
         head = env.unwrapped.head
         path = check_output_file(
-            args.out or default_calibration_path(head.build_id, head.image_size), "calibration file"
+            args.out or default_calibration_path(head.build_id, head.image_size, twin_version_of(head)),
+            "calibration file",
         )
         cal = calibrate(
             head, config, progress=not args.no_progress, image_dir=args.save_images, board_wait_s=args.board_wait_s

@@ -1,9 +1,12 @@
 """Default calibration grid, in motor values (kept apart so the CLI can show it without OpenCV).
 
 Through the linkages (about 0.7) these cover the env's target region, +/-20 x +/-15 deg of camera
-angle, with the 12 x 9 board at 0.7 m in view.
+angle, with a margin of about one grid step for a build's horn offsets and camera mount: no
+saccade of the paper's protocol on a seeded build is planned beyond the grid (twin version 0's
++/-30 x +/-22 left a few per build). The 12 x 9 board at 0.7 m stays in view of most views; at
+the grid's corners it leaves the image and those views are extrapolated (`mapping.py`).
 """
 
 STEP_DEG = 5
-PAN_RANGE = (-30, 30)
-TILT_RANGE = (-22, 22)
+PAN_RANGE = (-35, 35)
+TILT_RANGE = (-25, 25)

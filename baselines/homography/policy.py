@@ -1,4 +1,4 @@
-"""The homography saccade controller as a stable-baselines3-style policy on `Dijit/Fixation-v0`."""
+"""The homography saccade controller as a stable-baselines3-style policy on `Dijit/Fixation-v1`."""
 
 from __future__ import annotations
 
@@ -28,7 +28,8 @@ class HomographySaccadePolicy(SaccadePolicy):
 
     out_of_range: what to do with a target the calibration does not cover: "warn" (once per
     eye, then go to the nearest calibrated state), "raise" (TargetOutOfRangeError), "ignore".
-    The last plan per eye is kept in `last_plans` (its `message` says what was clamped).
+    The last plan per eye is kept in `last_plans` (its `message` says what was clamped), and
+    `out_of_range_plans` counts, per eye, the plans whose target the calibration did not cover.
     """
 
     def __init__(
@@ -49,6 +50,7 @@ class HomographySaccadePolicy(SaccadePolicy):
         self.mapping = SaccadeMapping(calibration)
         self.out_of_range = out_of_range
         self.last_plans: dict = {}
+        self.out_of_range_plans = {camera: 0 for camera in self.mapping.cameras}
         self._warned: set[str] = set()
 
     @classmethod
@@ -63,7 +65,7 @@ class HomographySaccadePolicy(SaccadePolicy):
         config=None,
         **kwargs,
     ) -> HomographySaccadePolicy:
-        """For a `Dijit/Fixation-v0` env: its head's stored calibration (calibrating it if none)."""
+        """For a `Dijit/Fixation-v1` env: its head's stored calibration (calibrating it if none)."""
         base = env.unwrapped
         calibration = calibration or load_or_calibrate(
             base.head, path=path, calibrate_if_missing=calibrate_if_missing, progress=progress, config=config
@@ -74,6 +76,7 @@ class HomographySaccadePolicy(SaccadePolicy):
     def eye_command(self, camera: str, target_px: np.ndarray, motors: np.ndarray) -> tuple[int, int]:
         plan = self.mapping.plan_eye(camera, target_px, motors)
         self.last_plans[camera] = plan
+        self.out_of_range_plans[camera] += not plan.in_range
         if plan.message:
             if self.out_of_range == "raise" and not plan.in_range:
                 raise TargetOutOfRangeError(plan.message)
@@ -82,6 +85,10 @@ class HomographySaccadePolicy(SaccadePolicy):
                 warnings.warn(plan.message, RuntimeWarning, stacklevel=3)
         return plan.pan, plan.tilt
 
+    def report_extras(self) -> dict:
+        """What an evaluation report records about this policy's run: plans beyond the calibration."""
+        return {"out_of_range_plans": dict(self.out_of_range_plans)}
+
 
 def load_or_calibrate(
     head, *, path=None, calibrate_if_missing: bool = True, progress: bool = True, config=None
@@ -89,7 +96,11 @@ def load_or_calibrate(
     """The stored calibration of this head's build (default: the user cache), else calibrate and store."""
     from pathlib import Path
 
-    path = Path(path) if path is not None else default_calibration_path(head.build_id, head.image_size)
+    path = (
+        Path(path)
+        if path is not None
+        else default_calibration_path(head.build_id, head.image_size, twin_version_of(head))
+    )
     if path.is_file() or not calibrate_if_missing:
         return load_calibration(
             path, build_id=head.build_id, image_size=tuple(head.image_size), twin_version=twin_version_of(head)

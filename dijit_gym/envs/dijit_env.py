@@ -3,9 +3,9 @@
 ## Tasks
 | id | task | control | actions | reward |
 |---|---|---|---|---|
-| `Dijit/Fixation-v0` | binocular saccade to an ArUco marker | `saccade` | eye pan/tilt | minus the paper's error, deg |
-| `Dijit/FixationFrames-v0` | the same, frame by frame | `frame` (60 Hz) | eye pan/tilt | minus the error each tick |
-| `Dijit/Head-v0` | none: a base for your own tasks | `frame` | all 9 motors + optics | 0 |
+| `Dijit/Fixation-v1` | binocular saccade to an ArUco marker | `saccade` | eye pan/tilt | minus the paper's error, deg |
+| `Dijit/FixationFrames-v1` | the same, frame by frame | `frame` (60 Hz) | eye pan/tilt | minus the error each tick |
+| `Dijit/Head-v1` | none: a base for your own tasks | `frame` | all 9 motors + optics | 0 |
 
 The env composes a head (`backend`), a task (`dijit_gym.tasks`: target placement, detections,
 reward, termination, info), an observation mode and an action mapping; `task="none"` is the
@@ -17,7 +17,7 @@ task that does nothing (`dijit_gym.tasks.base.NoTask`).
 +/- `max_delta_deg` around the current command; `"absolute"`: each motor's whole range. Values
 are rounded to whole servo degrees. Values outside [-1, 1] are clipped (`info["action_clipped"]`);
 NaN, infinite, non-real (complex, boolean, text) or wrongly shaped actions raise ValueError and
-never reach the motors. `Dijit/Head-v0` takes a Dict:
+never reach the motors. `Dijit/Head-v1` takes a Dict:
 `motors` Box(-1, 1, (9,)) (absolute) and `optics` Box(-1, 1, (2, 6)) (focus, exposure, gain and
 R, G, B white balance per camera, log-scaled over their ranges, gain linear; -1 and +1 give the
 ends of `OpticalSettings`' ranges).
@@ -45,8 +45,8 @@ amplitudes; depths `target_depth_m`) and starts from home with probability `star
 where no target fits). Saccade control: step 1 is the primary saccade, step 2 the corrective one; `corrective`
 = "if_needed" (default) ends after step 1 when both errors are <= `corrective_threshold_deg`, and
 in step 2 holds an eye whose primary error was already below it; "always": two steps; "never":
-one. Frame control (`Dijit/FixationFrames-v0`, `Dijit/Head-v0`): the env never terminates; episodes
-end by the registered time limit's truncation (60 ticks, 1 s; Head-v0 600 ticks). After
+one. Frame control (`Dijit/FixationFrames-v1`, `Dijit/Head-v1`): the env never terminates; episodes
+end by the registered time limit's truncation (60 ticks, 1 s; Head-v1 600 ticks). After
 `terminated=True` step() raises ResetNeededError until reset(). On a head without simulation
 access (`dijit_gym.head.SimulationAccess`: the real head) reset waits up to `target_wait_s` for the
 experimenter's marker. Reset options:
@@ -90,6 +90,15 @@ another with the same kwargs, and give vector envs factories (`gym.make_vec`, `S
 | `render_mode` | None | "rgb_array": both eyes side by side |
 
 ## Version history
+The `-vN` of every id is the twin version (`dijit_gym.TWIN_VERSION`).
+- v1 (twin fidelity v2): each seeded build also draws lens distortion (radial and tangential,
+  rendered into the images) and servo load effects (tilt preload, amplitude-proportional landing
+  error, potentiometer track error, static friction), with less per-move servo scatter and pan
+  play; targets are placed with the whole marker plate in both views (not only its centre); the
+  protocol detects the marker with OpenCV ArUco by default. The homography
+  controller's error now grows with amplitude and corrective saccades help about as much as on
+  the real head. Every seeded build's id changes (its geometry is the v0 draw's); the nominal
+  build is unchanged. v0 files (calibrations, agents, reports) are refused: recalibrate, retrain.
 - v0: initial release.
 """
 
@@ -341,7 +350,7 @@ class DijitEnv(gym.Env):
     def _free_head_action(self, action, current):
         """A Dict action of every motor and both cameras' optics: (motor values, optics rows, clipped)."""
         if not isinstance(action, Mapping) or set(action) != {"motors", "optics"}:
-            raise ValueError("Dijit/Head-v0 actions are a dict with keys 'motors' (9,) and 'optics' (2, 6)")
+            raise ValueError("Dijit/Head-v1 actions are a dict with keys 'motors' (9,) and 'optics' (2, 6)")
         motors, clipped_m = check_box_action(action["motors"], self.action_space["motors"])
         optics, clipped_o = check_box_action(action["optics"], self.action_space["optics"])
         return self.action_mapping.to_motor_values(motors, current), optics, clipped_m or clipped_o

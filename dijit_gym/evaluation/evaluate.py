@@ -12,13 +12,14 @@ import dataclasses
 import re
 from pathlib import Path
 
+from dijit_gym import FIXATION_ID
 from dijit_gym.atomic import check_output_dir, folder_written_whole
 from dijit_gym.evaluation.plots import save_amplitude_error_plot
 from dijit_gym.evaluation.policies import make_policy
 from dijit_gym.evaluation.protocol import ProtocolConfig, run_protocol
 from dijit_gym.evaluation.report import build_report, markdown_table, write_json, write_markdown
 
-ENV_ID = "Dijit/Fixation-v0"
+ENV_ID = FIXATION_ID
 REPORT_NAME, TABLE_NAME, PLOT_NAME = "report.json", "report.md", "amplitude_vs_error.png"
 REPORT_FILES = (REPORT_NAME, TABLE_NAME, PLOT_NAME)
 
@@ -105,6 +106,8 @@ def evaluate(
             "backend": backend,
             "detector": config.detector if backend == "mujoco" else "the hardware head's own",
         }
+        if callable(getattr(pol, "report_extras", None)):  # e.g. the homography policy's coverage
+            extra.update(pol.report_extras())
         calibration = getattr(pol, "calibration", None)
         if calibration is not None:
             extra["calibration"] = {

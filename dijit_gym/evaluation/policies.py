@@ -16,7 +16,7 @@ def policy_names() -> tuple[str, ...]:
 
 
 def make_policy(spec: str, env, *, calibration_path=None, seed: int = 0, progress: bool = True):
-    """A `predict()` policy for `env` (a `Dijit/Fixation-v0` env) from its command-line name."""
+    """A `predict()` policy for `env` (a `Dijit/Fixation-v1` env) from its command-line name."""
     ep, arg = registry.find(registry.POLICIES, spec, "policy")
     factory = registry.load(ep, "policy")
     return factory(env, arg, calibration_path=calibration_path, seed=seed, progress=progress)

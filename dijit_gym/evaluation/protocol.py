@@ -1,4 +1,4 @@
-"""The paper's evaluation protocol, run on `Dijit/Fixation-v0` with any `predict()` policy.
+"""The paper's evaluation protocol, run on `Dijit/Fixation-v1` with any `predict()` policy.
 
 Paper, "Experimental Results": 175 binocular trials, 91 starting from home and 84 from where the
 last saccade ended; targets placed so that 58 % of amplitudes are below 6 deg, 27 % in 6-12 deg
@@ -64,8 +64,9 @@ class ProtocolConfig:
     seed: int = 0
     max_steps: int = 2  # primary + corrective
     placement_retries: int = 60
-    # "projection" (today's default: ground truth plus noise) or "aruco" (OpenCV on the frames).
-    detector: str = "projection"
+    # "aruco" (OpenCV on the rendered frames, as on the real head) or "projection" (ground truth
+    # plus noise: fast, never fails; the default of twin version 0).
+    detector: str = "aruco"
 
     def __post_init__(self):
         if self.detector not in DETECTORS:

@@ -244,6 +244,10 @@ def markdown_table(report: dict) -> str:
     lines.append(f"| trials lost by the detector (left out above) | n/a | {lost[0]} | n/a | {lost[1]} |")
     detector = report.get("detector") or report.get("protocol", {}).get("detector", "projection")
     lines += ["", f"Target detection: {detector}."]
+    beyond = report.get("out_of_range_plans")
+    if beyond is not None:
+        counts = ", ".join(f"{cam} {beyond.get(cam, 0)}" for cam in CAMERAS)
+        lines.append(f"Saccades planned beyond the calibrated range (all stages): {counts}.")
     rep = report.get("repeatability", {})
     if rep.get("positions"):
         lines += [

@@ -1,17 +1,8 @@
 """The MuJoCo digital twin of DIJIT: model, servos, linkages, optics, IMUs, scene."""
 
+from dijit_gym import TWIN_VERSION  # the twin's behaviour version: see dijit_gym/__init__.py
 from dijit_gym.sim.build import BuildParams, make_build
 from dijit_gym.sim.sim_head import SimHead
-
-TWIN_VERSION = 0
-"""The twin's behaviour version; the `-vN` of the env ids (`Dijit/Fixation-v0`) is the same number.
-
-Bump it, together with the env ids (and the env docstring's version history), for any change in
-what the twin does with valid input: servo, linkage, build draws, optics, detection, target
-placement. Files made on the twin record it (calibrations, trained agents' config.json,
-evaluation reports) and are refused on a twin of another version, since their numbers describe
-the old one. A refactor that leaves every result bit-identical keeps the version.
-"""
 
 
 def twin_version_of(head) -> int | None:

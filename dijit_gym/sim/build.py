@@ -36,10 +36,14 @@ DESIGN_TILT_FROM_PAN = -0.06
 # The lens sits in front of the gimbal centre: optical centre 12 mm ahead, 2 mm up (estimate;
 # the paper: "the camera does not rotate about its optical centre").
 DESIGN_OPTICAL_OFFSET_M = (0.012, 0.0, 0.002)
-# Play, degrees of servo output (estimate): MG90S gear train about 1 deg, plus the pin clearances of
-# the printed links (0.1 mm on a 12 mm horn is 0.5 deg a pin). Pan is given more play than tilt:
-# the paper's horizontal errors are 2-2.5x its vertical ones.
-DESIGN_BACKLASH_DEG = {"pan": 1.8, "tilt": 0.7, "roll": 0.7, "neck": 1.0}
+# Play, degrees of servo output (estimates): an MG90S gear train and the pin clearances of the
+# printed links (0.1 mm on a 12 mm horn is 0.5 deg a pin) give of the order of a degree. Pan's
+# 0.6 deg is fitted, not measured: twin version 0 gave it 1.8 deg, standing in for the pan/tilt
+# asymmetry that the tilt preload (LOAD_EFFECT_RANGES) now gives and for the amplitude-dependent
+# error that the overshoot now gives; with those on, 0.6 deg fits the paper's small-saccade error
+# (< 6 deg bin: 1.00 / 0.92 deg), where 1.0 deg left the twin's at 1.2 (benchmarks/shape_targets.py
+# on builds 0 and 3).
+DESIGN_BACKLASH_DEG = {"pan": 0.6, "tilt": 0.7, "roll": 0.7, "neck": 1.0}
 
 # ---- manufacturing spread, one standard deviation (estimates) -----------------------------
 LINK_LENGTH_SD_M = 0.0001  # PA6-CF printed links and pin holes
@@ -53,14 +57,17 @@ OPTICAL_OFFSET_SD_M = 0.001
 PRINCIPAL_SD_SENSOR_PX = 25.0  # principal point off the sensor centre, full-resolution pixels
 COUPLING_SD = 0.01
 # Hobby servos return to a commanded angle only to a few tenths of a degree (carbon-track
-# potentiometer noise and resolution); drawn afresh for every new target (estimate; the paper's
-# SD of home eccentricity across repeats, 0.30 / 0.16 deg horizontally, is of this order).
-SERVO_REPEATABILITY_DEG = 0.35
+# potentiometer noise and resolution); drawn afresh for every new target (estimate). Twin version 0
+# gave every servo 0.35 deg, which alone made the home and landing SDs 2-3x the paper's (home SD
+# across repeats 0.30 / 0.16 deg horizontally, vertical SDs 0.07-0.21 deg): with the repeatable
+# track error and the tilt preload of LOAD_EFFECT_RANGES carrying the rest, the per-move scatter
+# left is ~0.15 deg, tilt's half of it (the preloaded tilt stops at the same point of its deadband).
+SERVO_REPEATABILITY_DEG = {"pan": 0.15, "tilt": 0.07, "roll": 0.15, "neck": 0.15}
 REPEATABILITY_SPREAD = 0.25
 DEADBAND_SPREAD = 0.1  # unit-to-unit, fraction of the datasheet deadband
 BACKLASH_SPREAD = 0.25
-# Lens distortion (OpenCV's k1, k2, p1, p2, k3): supported by `EyeBuild.distortion`, zero in every
-# build today; the next twin version draws it per build. Intended ranges, estimates (no datasheet
+# Lens distortion (OpenCV's k1, k2, p1, p2, k3; k3 = 0), drawn uniformly within these ranges per
+# eye (twin version 1 on). Ranges, estimates (no datasheet
 # figure at hand for the Varioptic C-S-25H0-096 9.6 mm liquid-lens module on the 1/1.8" IMX178):
 # a fixed 9-10 mm lens on that sensor covers a ~42 x 29 deg field (half-diagonal 25 deg, r = 0.47
 # in normalised coordinates), where such M12/C-mount lenses show 1-4 % barrel distortion at the
@@ -79,10 +86,10 @@ STRONGEST_DISTORTIONS = tuple(
 )
 
 
-# Load effects: how the landing depends on the move and the load. Zero in every build today; the
-# next twin version draws them per build (and bumps the env versions). Intended ranges per motor
-# kind, all estimates (the paper gives no servo figures; the "best" variant of
-# benchmarks/shape_targets.py is the combination that comes closest to the paper's error shape):
+# Load effects: how the landing depends on the move and the load, drawn uniformly within these
+# ranges per motor (twin version 1 on). Ranges per motor kind, all estimates (the paper gives no
+# servo figures): centred on the combination that came closest to the paper's error shape
+# (benchmarks/shape_targets.py), each as wide as that fit leaves room for.
 # - preload (share of the play a steady load holds closed, signed by the flank it loads; in
 #   linkage.ServoPlay): the camera (~50 g with lens and frame, estimate) has its centre of mass
 #   ~10 mm ahead of the tilt axis (DESIGN_OPTICAL_OFFSET_M): ~5 mN m of gravity torque on the tilt
@@ -92,7 +99,8 @@ STRONGEST_DISTORTIONS = tuple(
 # - overtravel (share of each move by which the frame's inertia carries the output ahead of the
 #   pushing flank, within the play; ServoPlay): the horn stops within a tick from 600 deg/s while
 #   the frame rides on pin clearances. It stays where it was thrown, so a corrective saccade
-#   takes it out; it moves backlash error from one approach side to the other.
+#   takes it out; it moves backlash error from one approach side to the other. Zero in drawn builds:
+#   it lowered the error where the paper's is higher (supported, for variants and identification).
 # - overshoot (share of each move by which the shaft rests beyond its pulse; negative: short of
 #   it): a landing error proportional to the move, repeatable per unit and direction, which the
 #   next (small) move does not repeat, so a corrective saccade cannot remove it: the controller
@@ -108,17 +116,12 @@ STRONGEST_DISTORTIONS = tuple(
 #   starts only for a change of target larger than this; once moving, the datasheet deadband
 #   holds): 0-2 deg, above the 0.45 deg datasheet deadband (a one- or two-step corrective
 #   saccade then often does not move the servo at all).
-# With these on, the per-move potentiometer scatter (repeatability_deg) is meant to shrink to
-# ~0.15 deg on pan and ~0.07 deg on tilt (the preloaded tilt stops at the same point of its
-# deadband each time), and pan's play to ~1 deg (the MG90S gear train's; the 1.8 deg of
-# DESIGN_BACKLASH_DEG stood in for the pan/tilt asymmetry that the tilt preload now gives): the
-# paper's home and landing SDs leave room for no more.
 LOAD_EFFECT_RANGES = {
-    "preload": {"pan": (0.0, 0.0), "tilt": (0.3, 1.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "overtravel": {"pan": (0.0, 0.08), "tilt": (0.0, 0.08), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "overshoot": {"pan": (-0.08, 0.0), "tilt": (-0.05, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "track_sd_deg": {"pan": (0.15, 0.5), "tilt": (0.1, 0.3), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "breakaway_deg": {"pan": (0.0, 2.0), "tilt": (0.0, 2.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "preload": {"pan": (0.0, 0.0), "tilt": (0.5, 0.9), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "overtravel": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "overshoot": {"pan": (-0.09, -0.05), "tilt": (-0.05, -0.01), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "track_sd_deg": {"pan": (0.18, 0.32), "tilt": (0.1, 0.2), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "breakaway_deg": {"pan": (1.4, 2.2), "tilt": (1.4, 2.2), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
 }
 
 
@@ -156,8 +159,8 @@ class BuildParams:
     deadband_deg: tuple[float, ...]  # per motor, MOTORS order
     backlash_deg: tuple[float, ...]
     repeatability_deg: tuple[float, ...]  # 1-sigma potentiometer error of each servo
-    # Load effects, per motor; zero in every build today (see LOAD_EFFECT_RANGES; switch them on
-    # with dataclasses.replace and `per_motor`, e.g. replace(build, preload=per_motor(tilt=0.7))).
+    # Load effects, per motor (see LOAD_EFFECT_RANGES; drawn per build; set them by hand with
+    # dataclasses.replace and `per_motor`, e.g. replace(build, preload=per_motor(tilt=0.7))).
     preload: tuple[float, ...] = (0.0,) * N_MOTORS  # signed share of the play a steady load holds closed
     overtravel: tuple[float, ...] = (0.0,) * N_MOTORS  # share of each move the frame is thrown ahead
     overshoot: tuple[float, ...] = (0.0,) * N_MOTORS  # share of each move the shaft rests beyond its pulse
@@ -243,8 +246,21 @@ class BuildParams:
             deadband.append(SERVOS[spec.servo].deadband_deg * (1 + rng.uniform(-1, 1) * DEADBAND_SPREAD))
             kind = motor_kind(spec.name)
             backlash.append(DESIGN_BACKLASH_DEG[kind] * (1 + rng.uniform(-1, 1) * BACKLASH_SPREAD))
-            repeat.append(SERVO_REPEATABILITY_DEG * (1 + rng.uniform(-1, 1) * REPEATABILITY_SPREAD))
-        return cls(f"seed{int(seed)}", eyes, neck, tuple(deadband), tuple(backlash), tuple(repeat))
+            repeat.append(SERVO_REPEATABILITY_DEG[kind] * (1 + rng.uniform(-1, 1) * REPEATABILITY_SPREAD))
+        # Lens and load effects (twin version 1) from a stream of their own, so the geometry a seed
+        # gave in version 0 stays that seed's.
+        extra = np.random.default_rng([int(seed), 0xD172])
+        eyes = {cam: dataclasses.replace(eye, distortion=_draw_distortion(extra)) for cam, eye in eyes.items()}
+        load = {
+            field: tuple(float(extra.uniform(*ranges[motor_kind(spec.name)])) for spec in MOTORS)
+            for field, ranges in LOAD_EFFECT_RANGES.items()
+        }
+        return cls(f"seed{int(seed)}", eyes, neck, tuple(deadband), tuple(backlash), tuple(repeat), **load)
+
+
+def _draw_distortion(rng: np.random.Generator) -> tuple[float, float, float, float, float]:
+    k1, k2, p1, p2 = (float(rng.uniform(*DISTORTION_RANGE[key])) for key in ("k1", "k2", "p1", "p2"))
+    return (k1, k2, p1, p2, 0.0)
 
 
 def _draw_eye(rng: np.random.Generator) -> EyeBuild:

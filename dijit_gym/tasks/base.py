@@ -54,7 +54,7 @@ class Task:
 
 
 class NoTask(Task):
-    """`task="none"` (`Dijit/Head-v0`): the policy drives every motor and both cameras' optics."""
+    """`task="none"` (`Dijit/Head-v1`): the policy drives every motor and both cameras' optics."""
 
     motors = MOTOR_NAMES
     drives_optics = True

@@ -1,4 +1,4 @@
-"""The fixation task (`Dijit/Fixation-v0`, `Dijit/FixationFrames-v0`): a binocular saccade to an
+"""The fixation task (`Dijit/Fixation-v1`, `Dijit/FixationFrames-v1`): a binocular saccade to an
 ArUco marker placed in both views, scored by the paper's error (angle of the landing point
 from the image centre), with the paper's corrective-saccade rule under saccade control."""
 
@@ -12,12 +12,23 @@ import numpy as np
 from dijit_gym.camera_model import PixelError, angle_from_center
 from dijit_gym.envs.targets import TargetDistribution, gaze_basis, head_frame_angles, rotate_towards
 from dijit_gym.head import CAMERAS, PAN_TILT, Head, simulation_access
+from dijit_gym.markers import TARGET
 from dijit_gym.tasks.base import Task
 
 log = logging.getLogger(__name__)
 EYE_MOTORS = ("left_pan", "left_tilt", "right_pan", "right_tilt")
 NECK_MOTORS = ("neck_pan", "neck_left", "neck_right")
 
+
+
+# The whole marker plate in view, as an experimenter places it: its half-diagonal (it may face
+# the eyes at a slant) at the target's depth, and never less than 6 % of the image width.
+PLATE_HALF_EXTENT = 0.75
+
+
+def _in_view_margin_px(k, depth_m: float) -> float:
+    """How far inside the image border a target's centre must be for its whole plate to show."""
+    return max(0.06 * k.width, PLATE_HALF_EXTENT * TARGET.plate_m / depth_m * k.fx)
 
 class FixationTask(Task):
     """Arguments are checked by `DijitEnv` (their meaning: its docstring's Arguments table)."""
@@ -183,7 +194,7 @@ class FixationTask(Task):
             amplitudes = []
             for cam, k in zip(CAMERAS, intrinsics):
                 pixel = sim.project(cam, position)
-                if pixel is None or not k.in_image(pixel, margin=0.06 * k.width):
+                if pixel is None or not k.in_image(pixel, margin=_in_view_margin_px(k, depth)):
                     break
                 amplitudes.append(angle_from_center(k, pixel).total_deg)
             else:
