@@ -1,11 +1,12 @@
 """Named extensions, registered through entry points, so the core imports none of its clients.
 
-Three groups, declared in pyproject.toml's `[project.entry-points."GROUP"]` tables:
+Four groups, declared in pyproject.toml's `[project.entry-points."GROUP"]` tables:
 
 - `dijit_gym.policies`: a `--policy` name (`NAME:ARG`, e.g. `ppo:PATH`, takes an argument) ->
   `factory(env, arg, *, calibration_path, seed, progress)`, returning a `predict()` policy;
 - `dijit_gym.commands`: a `dijit` subcommand -> `register(subparsers)`, which adds it;
-- `dijit_gym.backends`: a `DijitEnv(backend=...)` -> a `dijit_gym.envs.backends.Backend`.
+- `dijit_gym.backends`: a `DijitEnv(backend=...)` -> a `dijit_gym.envs.backends.Backend`;
+- `dijit_gym.tasks`: a `DijitEnv(task=...)` -> a `dijit_gym.tasks.TaskSpec`.
 
 Names are listed without importing anything; an object is imported only when its name is used.
 Any installed distribution may add names (the package's own metadata must be installed:
@@ -19,7 +20,8 @@ from importlib.metadata import EntryPoint, entry_points
 POLICIES = "dijit_gym.policies"
 COMMANDS = "dijit_gym.commands"
 BACKENDS = "dijit_gym.backends"
-GROUPS = (POLICIES, COMMANDS, BACKENDS)
+TASKS = "dijit_gym.tasks"
+GROUPS = (POLICIES, COMMANDS, BACKENDS, TASKS)
 
 
 def registered(group: str) -> dict[str, EntryPoint]:

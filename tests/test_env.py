@@ -178,7 +178,7 @@ def test_docstring_table_matches_the_signature():
     doc = inspect.getdoc(DijitEnv.__module__ and __import__("dijit_gym.envs.dijit_env", fromlist=["x"]))
     rows = dict(re.findall(r"^\| `(\w+)` \| ([^|]+) \|", doc.split("## Arguments")[1], flags=re.M))
     params = inspect.signature(DijitEnv.__init__).parameters
-    assert set(rows) == set(params) - {"self"}
+    assert set(rows) == {n for n, p in params.items() if n != "self" and p.kind != p.VAR_KEYWORD}
     for name, documented in rows.items():
         default = params[name].default
         documented = documented.strip()

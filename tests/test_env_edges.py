@@ -182,7 +182,7 @@ def test_depths_at_the_documented_range_are_accepted(fixation, depth):
 
 
 def test_target_options_on_the_free_head_are_refused(head_env):
-    with pytest.raises(ValueError, match="task='fixation'"):
+    with pytest.raises(ValueError, match="reset option 'target' is not for task='none'"):
         head_env.reset(options={"target": {"amplitude_deg": 5.0}})
 
 

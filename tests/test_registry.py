@@ -9,6 +9,7 @@ import pytest
 from dijit_gym import registry
 from dijit_gym.envs import backends
 from dijit_gym.evaluation.policies import make_policy, policy_names
+from dijit_gym.tasks import TaskSpec, get_task, task_names
 
 
 @pytest.mark.parametrize("group", registry.GROUPS)
@@ -19,6 +20,8 @@ def test_every_registered_name_resolves(group):
         obj = registry.load(ep, group)
         if group == registry.BACKENDS:
             assert isinstance(obj, backends.Backend), ep.name
+        elif group == registry.TASKS:
+            assert isinstance(obj, TaskSpec) and obj.name == ep.name, ep.name
         else:
             assert callable(obj), ep.name
 
@@ -28,6 +31,16 @@ def test_the_project_registers_its_policies_commands_and_backends():
     assert backends.backend_names() == ("hardware", "mujoco")
     commands = set(registry.names(registry.COMMANDS))
     assert commands == {"bench", "calibrate", "demo", "emulator", "evaluate", "render", "train"}
+    assert task_names() == ("fixation", "none")
+
+
+def test_each_task_names_a_registered_baseline_policy_and_metrics_it_computes():
+    for name in task_names():
+        task = get_task(name).task
+        if task.baseline_policy is not None:
+            registry.find(registry.POLICIES, task.baseline_policy, "policy")
+        names = [m.name for m in task.metrics]
+        assert len(set(names)) == len(names) and (task.main_metric in names or not names), name
 
 
 def test_each_command_entry_point_adds_the_subcommand_it_is_named_after():
@@ -44,6 +57,7 @@ def test_each_command_entry_point_adds_the_subcommand_it_is_named_after():
         (registry.POLICIES, "homography:x", "policy"),
         (registry.POLICIES, "ppo", "policy"),
         (registry.BACKENDS, "gazebo", "backend"),
+        (registry.TASKS, "saccade", "task"),
         (registry.COMMANDS, "", "command"),
     ],
 )

@@ -95,6 +95,7 @@ another with the same kwargs, and give vector envs factories (`gym.make_vec`, `S
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 
 import gymnasium as gym
@@ -124,8 +125,8 @@ from dijit_gym.head import (
     check_image_size,
     simulation_access,
 )
-from dijit_gym.tasks import TASKS, FixationTask, Task
-from dijit_gym.tasks.base import NoTask
+from dijit_gym.tasks import Task, TaskSpec, get_task, task_names
+from dijit_gym.tasks.base import ALL_ENV_KWARGS, EnvSettings
 
 CONTROLS = ("saccade", "frame")
 CORRECTIVE = ("if_needed", "always", "never")
@@ -169,10 +170,15 @@ class DijitEnv(gym.Env):
         head_kwargs: dict | None = None,
         optics: OpticalSettings | dict | None = None,
         render_mode: str | None = None,
+        **task_kwargs,
     ):
         # Every argument is checked before the head is built (that takes a while); the build itself
         # is checked by the backend as it builds the head.
-        check_choice("task", task, TASKS)
+        check_choice("task", task, task_names())
+        spec = get_task(task)
+        _check_task_kwargs(
+            spec, task_kwargs, {name: value for name, value in locals().items() if name in ALL_ENV_KWARGS}
+        )
         check_choice("control", control, CONTROLS)
         check_choice("obs_mode", obs_mode, obs_lib.OBS_MODES)
         check_choice("action_mode", action_mode, ACTION_MODES)
@@ -199,8 +205,7 @@ class DijitEnv(gym.Env):
                 raise ValueError("give either build or build_seed, not both")
             build = build_seed
         self.task, self.control, self.obs_mode, self.corrective = task, control, obs_mode, corrective
-        self.task_model: Task = _make_task(
-            task,
+        settings = EnvSettings(
             control=control,
             neck=neck,
             corrective=corrective,
@@ -209,6 +214,7 @@ class DijitEnv(gym.Env):
             targets=self.targets,
             target_wait_s=self.target_wait_s,
         )
+        self.task_model: Task = _make_task(spec, settings, task_kwargs)
         self.render_mode = render_mode
         self._closed = False
         self._started = False  # the first reset() reseeds the head's noise
@@ -243,7 +249,12 @@ class DijitEnv(gym.Env):
         if options.get("target") is not None and simulation_access(self.head) is None:
             raise ValueError("reset option 'target' needs the simulation; on the real head the experimenter places it")
         if options.get("target") is not None and not self.task_model.takes_target_option:
-            raise ValueError("reset option 'target' is for task='fixation'")
+            raise ValueError(f"reset option 'target' is not for task={self.task!r}")
+        starts = self.task_model.starts
+        if options.get("start") is not None and options["start"] not in starts:
+            raise ValueError(
+                f"reset option 'start' for task={self.task!r} must be one of {starts}, got {options['start']!r}"
+            )
         super().reset(seed=seed)
         self._needs_reset = "the last reset() failed; call reset() again before step()"
         fresh = seed is not None or not self._started
@@ -251,13 +262,15 @@ class DijitEnv(gym.Env):
             self.head.reset(seed=int(self.np_random.integers(2**31)))
         self._started = True
         start = options.get("start")
+        if start is None and starts == ("home",):
+            start = "home"
         if start is None:
             start = "home" if fresh or self.np_random.random() < self.start_home_prob else "previous"
         if start == "home":
             self.head.home()
         self._episode_step = 0
         start, pixels, task_info = self.task_model.reset(self.head, self.np_random, options.get("target"), start)
-        obs = self._observe(pixels)
+        obs = self._observe(pixels, reset=True)
         info = {"start": start, **task_info}
         self._needs_reset = None
         return obs, info
@@ -321,7 +334,7 @@ class DijitEnv(gym.Env):
         if self._closed:
             raise EnvClosedError("this DijitEnv was closed; make a new one to go on")
 
-    def _observe(self, pixels: dict) -> dict:
+    def _observe(self, pixels: dict, reset: bool = False) -> dict:
         images = None
         if self.obs_mode in ("pixels", "both"):
             if hasattr(self.head, "capture_resized"):
@@ -330,7 +343,7 @@ class DijitEnv(gym.Env):
                 images = obs_lib.resize_images(self.head.capture(), self.obs_image_size)
         obs = obs_lib.build(self.obs_mode, self.head, pixels, images)
         obs.update(self.task_model.observation_extras(self.head))
-        return obs
+        return self.task_model.visual_observation(obs, reset)
 
     def _ground_truth(self) -> dict:
         access = simulation_access(self.head)
@@ -347,11 +360,28 @@ class DijitEnv(gym.Env):
         return self.action_mapping.to_motor_values(motors, current), optics, clipped_m or clipped_o
 
 
-def _make_task(name: str, **kwargs) -> Task:
-    return FixationTask(**kwargs) if name == "fixation" else NoTask()
+def _make_task(spec: TaskSpec, settings: EnvSettings, task_kwargs: dict) -> Task:
+    return spec.task.from_env(settings, **{**spec.kwargs, **task_kwargs})
+
+
+def _check_task_kwargs(spec: TaskSpec, task_kwargs: dict, env_values: dict) -> None:
+    """TypeError for a kwarg neither DijitEnv nor the task takes; ValueError for a task-level
+    DijitEnv kwarg the task does not read, given a value other than its default."""
+    unknown = sorted(set(task_kwargs) - set(spec.kwargs))
+    if unknown:
+        own = f"its own: {', '.join(spec.kwargs)}" if spec.kwargs else "none of its own"
+        raise TypeError(f"DijitEnv got unexpected keyword arguments {unknown}; task {spec.name!r} takes {own}")
+    for name in ALL_ENV_KWARGS:
+        if name not in spec.task.env_kwargs and env_values[name] != _DEFAULTS[name]:
+            raise ValueError(
+                f"{name} is not a kwarg of task {spec.name!r} (it takes {', '.join(spec.task.env_kwargs) or 'none of them'})"
+            )
 
 
 def _open_head(backend_impl, build, image_size, port, hardware_kwargs, head_kwargs) -> Head:
     return backend_impl.open(
         build=build, image_size=image_size, port=port, hardware_kwargs=hardware_kwargs, head_kwargs=head_kwargs
     )
+
+
+_DEFAULTS = {name: p.default for name, p in inspect.signature(DijitEnv.__init__).parameters.items()}

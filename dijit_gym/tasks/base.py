@@ -8,15 +8,103 @@ simulation-access protocol (`dijit_gym.head.simulation_access`).
 
 Call order, per episode: `reset` once (after the env has chosen the start and homed the head),
 then per step `adjust_command` before the command is sent, `detect` after it settled (or ticked),
-and `score` on those detections.
+and `score` on those detections; `visual_observation` sees every observation before the policy
+does (a task that models visual latency hands back older detections and images there).
+
+A task also declares what it is scored by (`metrics`, computed per episode by
+`episode_metrics` from the episode's step infos, with `main_metric` first among them) and which
+registered policy is its baseline (`baseline_policy`). Tasks register by name through the
+`dijit_gym.tasks` entry points as a `TaskSpec` (docs/tasks.md shows how to add one).
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping, Sequence
+
 import numpy as np
 from gymnasium import spaces
 
-from dijit_gym.head import MOTOR_NAMES, Head
+from dijit_gym.envs.targets import TargetDistribution
+from dijit_gym.head import CAMERAS, MOTOR_NAMES, Head
+
+PER = ("episode", "trial")
+BETTER = ("lower", "higher")
+
+
+@dataclasses.dataclass(frozen=True)
+class Metric:
+    """One number a task is scored by.
+
+    `per`: "episode" (one value per episode) or "trial" (per trial of a protocol: fixation's
+    saccades); `per_eye`: one value per camera, named `{camera}_{name}` in `episode_metrics`.
+    """
+
+    name: str
+    unit: str
+    description: str
+    per: str = "episode"
+    per_eye: bool = True
+    better: str = "lower"
+
+    def __post_init__(self):
+        if self.per not in PER or self.better not in BETTER:
+            raise ValueError(f"metric {self.name}: per must be one of {PER}, better one of {BETTER}")
+
+    def keys(self) -> tuple[str, ...]:
+        """The names this metric has in `episode_metrics`' result."""
+        return tuple(f"{cam}_{self.name}" for cam in CAMERAS) if self.per_eye else (self.name,)
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    """A task's registration (an entry point of group `dijit_gym.tasks` names one).
+
+    `task`: the Task class, built by `task.from_env(settings, **kwargs)`; `kwargs`: the task's
+    own env kwargs with their defaults (`gym.make(id, name=value)` passes them through `DijitEnv`);
+    `env_name`: the registered id without its version (`dijit evaluate --task` runs the latest
+    version); `paper_protocol`: scored by the paper's protocol (fixation), not by episodes.
+    """
+
+    name: str
+    task: type[Task]
+    env_name: str
+    kwargs: Mapping[str, object] = dataclasses.field(default_factory=dict)
+    paper_protocol: bool = False
+
+    @property
+    def env_id(self) -> str:
+        """The newest registered version of `env_name` (e.g. Dijit/Pursuit-v0)."""
+        import gymnasium as gym
+
+        import dijit_gym  # noqa: F401  (registers the ids)
+
+        prefix = f"{self.env_name}-v"
+        versions = [int(i[len(prefix) :]) for i in gym.registry if i.startswith(prefix) and i[len(prefix) :].isdigit()]
+        if not versions:
+            raise ValueError(f"task {self.name!r}: no env {self.env_name}-vN is registered")
+        return f"{prefix}{max(versions)}"
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvSettings:
+    """What `DijitEnv` checked and hands every task: its task-level kwargs, as given."""
+
+    control: str
+    neck: bool
+    corrective: str
+    corrective_threshold_deg: float
+    lost_target_error_deg: float
+    targets: TargetDistribution
+    target_wait_s: float
+
+
+#: the task-level DijitEnv kwargs, what `Task.env_kwargs` chooses from (`control` and
+#: `target_depth_m` are the env's own: a task that runs under one control only refuses the other)
+ALL_ENV_KWARGS = (
+    *(f.name for f in dataclasses.fields(EnvSettings) if f.name not in ("control", "targets")),
+    "start_home_prob",
+)
 
 
 class Task:
@@ -28,6 +116,25 @@ class Task:
     drives_optics: bool = False
     #: whether reset(options={"target": ...}) applies
     takes_target_option: bool = False
+    #: the starts reset may take ("previous": where the last episode left the eyes)
+    starts: tuple[str, ...] = ("home", "previous")
+    #: the task-level `DijitEnv` kwargs (`EnvSettings` fields) this task reads; any other given
+    #: a value other than its default is refused, naming the task
+    env_kwargs: tuple[str, ...] = ()
+    #: what the task is scored by, and the one its comparisons lead with
+    metrics: tuple[Metric, ...] = ()
+    main_metric: str | None = None
+    #: the registered policy (`dijit_gym.policies`) that is this task's baseline
+    baseline_policy: str | None = None
+
+    @classmethod
+    def from_env(cls, settings: EnvSettings, **kwargs) -> Task:
+        """The task for these env settings and its own kwargs (checked here, one clear error each)."""
+        return cls(**kwargs)
+
+    def episode_metrics(self, infos: Sequence[dict]) -> dict[str, float]:
+        """This task's metrics (`Metric.keys()`) for one episode, from its step infos in order."""
+        return {}
 
     def observation_extras_space(self) -> dict[str, spaces.Space]:
         """Observation keys this task adds to the observation mode's (none by default)."""
@@ -52,9 +159,17 @@ class Task:
         """(reward, terminated, info) for step `step` (0-based) from its detections."""
         return 0.0, False, {}
 
+    def visual_observation(self, obs: dict, reset: bool) -> dict:
+        """The observation the policy gets (`reset`: the episode's first); the default is `obs`."""
+        return obs
+
 
 class NoTask(Task):
     """`task="none"` (`Dijit/Head-v0`): the policy drives every motor and both cameras' optics."""
 
     motors = MOTOR_NAMES
     drives_optics = True
+    env_kwargs = ALL_ENV_KWARGS  # as before tasks were checked: it reads none, and refuses none
+
+
+SPEC = TaskSpec(name="none", task=NoTask, env_name="Dijit/Head")

@@ -12,7 +12,7 @@ import numpy as np
 from dijit_gym.camera_model import PixelError, angle_from_center
 from dijit_gym.envs.targets import TargetDistribution, gaze_basis, head_frame_angles, rotate_towards
 from dijit_gym.head import CAMERAS, PAN_TILT, Head, simulation_access
-from dijit_gym.tasks.base import Task
+from dijit_gym.tasks.base import ALL_ENV_KWARGS, EnvSettings, Metric, Task, TaskSpec
 
 log = logging.getLogger(__name__)
 EYE_MOTORS = ("left_pan", "left_tilt", "right_pan", "right_tilt")
@@ -23,6 +23,27 @@ class FixationTask(Task):
     """Arguments are checked by `DijitEnv` (their meaning: its docstring's Arguments table)."""
 
     takes_target_option = True
+    env_kwargs = ALL_ENV_KWARGS
+    metrics = (
+        Metric("primary_error_deg", "deg", "the paper's error after the primary saccade", per="trial"),
+        Metric(
+            "final_error_deg", "deg", "the error after the corrective saccade (the primary's where none)", per="trial"
+        ),
+    )
+    main_metric = "primary_error_deg"
+    baseline_policy = "homography"
+
+    @classmethod
+    def from_env(cls, settings: EnvSettings, **kwargs) -> FixationTask:
+        return cls(**{f: getattr(settings, f) for f in settings.__dataclass_fields__}, **kwargs)
+
+    def episode_metrics(self, infos) -> dict[str, float]:
+        """A trial's errors: after its first step (primary) and its last (final)."""
+        out = {}
+        for cam in CAMERAS:
+            out[f"{cam}_primary_error_deg"] = float(infos[0][f"{cam}_error_deg"])
+            out[f"{cam}_final_error_deg"] = float(infos[-1][f"{cam}_error_deg"])
+        return out
 
     def __init__(
         self,
@@ -190,3 +211,6 @@ class FixationTask(Task):
                 if "amplitude_deg" in spec or lo <= (amplitudes[0] + amplitudes[1]) / 2 < hi:
                     return np.array(position)
         return None
+
+
+SPEC = TaskSpec(name="fixation", task=FixationTask, env_name="Dijit/Fixation", paper_protocol=True)
