@@ -25,3 +25,10 @@ def random(env, arg=None, *, seed: int = 0, **_):
     from baselines.random_policy import RandomPolicy
 
     return RandomPolicy.from_env(env, seed=seed)
+
+
+def homography_pursuit(env, arg=None, *, calibration_path=None, progress: bool = True, **_):
+    """`Dijit/Pursuit-v0`: the homography map with latency compensation and velocity feed-forward."""
+    from baselines.homography.pursuit import HomographyPursuitPolicy
+
+    return HomographyPursuitPolicy.from_env(env, path=calibration_path, progress=progress)

@@ -23,3 +23,9 @@ register(
     max_episode_steps=600,
     kwargs={"task": "none", "control": "frame", "obs_mode": "both"},
 )
+register(
+    id="Dijit/Pursuit-v0",
+    entry_point="dijit_gym.envs.dijit_env:DijitEnv",
+    max_episode_steps=180,  # 3 s at 60 Hz (dijit_gym.tasks.pursuit.EPISODE_TICKS)
+    kwargs={"task": "pursuit", "control": "frame", "max_delta_deg": 10.0},
+)

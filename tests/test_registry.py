@@ -27,11 +27,11 @@ def test_every_registered_name_resolves(group):
 
 
 def test_the_project_registers_its_policies_commands_and_backends():
-    assert policy_names() == ("homography", "naive", "random", "ppo:PATH")
+    assert policy_names() == ("homography", "homography-pursuit", "naive", "random", "ppo:PATH")
     assert backends.backend_names() == ("hardware", "mujoco")
     commands = set(registry.names(registry.COMMANDS))
     assert commands == {"bench", "calibrate", "demo", "emulator", "evaluate", "render", "train"}
-    assert task_names() == ("fixation", "none")
+    assert task_names() == ("fixation", "none", "pursuit")
 
 
 def test_each_task_names_a_registered_baseline_policy_and_metrics_it_computes():

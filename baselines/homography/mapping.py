@@ -171,6 +171,28 @@ class CameraMapping:
             "; ".join(msg),
         )
 
+    def locate(self, target_px, start_pan: float, start_tilt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The (pan, tilt), not rounded, whose c is the target pixel, and the map's local Jacobian
+        there (d c / d (pan, tilt), px per motor deg: central differences of the neighbouring
+        integer states' c): the nearest integer state, refined by one linear step."""
+        target = np.asarray(target_px, dtype=np.float64).reshape(2)
+        c = self.centres(start_pan, start_tilt)
+        best = int(np.argmin((c[:, 0] - target[0]) ** 2 + (c[:, 1] - target[1]) ** 2))
+        n_pan, n_tilt = self.cand_pan.size, self.cand_tilt.size
+        i, j = divmod(best, n_tilt)
+        jacobian = np.empty((2, 2))
+        for axis, (k, n, step) in enumerate(((i, n_pan, n_tilt), (j, n_tilt, 1))):
+            lo, hi = max(k - 1, 0), min(k + 1, n - 1)
+            jacobian[:, axis] = (c[best + (hi - k) * step] - c[best + (lo - k) * step]) / max(hi - lo, 1)
+        state = np.array([self.cand_pan[i], self.cand_tilt[j]], dtype=np.float64)
+        if (
+            np.all(np.abs(c[best]) < _FAR_PX / 2)
+            and np.all(np.isfinite(jacobian))
+            and abs(np.linalg.det(jacobian)) > 1e-9
+        ):
+            state = state + np.clip(np.linalg.solve(jacobian, target - c[best]), -1.0, 1.0)
+        return state, jacobian
+
 
 def _median_spacing(grids: np.ndarray) -> float:
     """Median distance between the c of neighbouring candidates, over both axes, the larger one."""

@@ -5,11 +5,16 @@
 |---|---|---|---|---|
 | `Dijit/Fixation-v0` | binocular saccade to an ArUco marker | `saccade` | eye pan/tilt | minus the paper's error, deg |
 | `Dijit/FixationFrames-v0` | the same, frame by frame | `frame` (60 Hz) | eye pan/tilt | minus the error each tick |
+| `Dijit/Pursuit-v0` | keep both eyes on a moving marker, detections late (`dijit_gym.tasks.pursuit`) | `frame` (60 Hz) | eye pan/tilt | minus the retinal error each tick |
 | `Dijit/Head-v0` | none: a base for your own tasks | `frame` | all 9 motors + optics | 0 |
 
 The env composes a head (`backend`), a task (`dijit_gym.tasks`: target placement, detections,
-reward, termination, info), an observation mode and an action mapping; `task="none"` is the
-task that does nothing (`dijit_gym.tasks.base.NoTask`).
+reward, termination, info, metrics), an observation mode and an action mapping; `task="none"` is
+the task that does nothing (`dijit_gym.tasks.base.NoTask`). Tasks register by name (the
+`dijit_gym.tasks` entry points); a task's own kwargs pass through (`gym.make(id, name=value)`,
+documented in the task's module), and a task-level kwarg below that a task does not read
+(`neck`, `corrective`, `corrective_threshold_deg`, `lost_target_error_deg`, `target_wait_s`,
+`start_home_prob`), given a value other than its default, is refused (ValueError) naming it.
 
 ## Action space (fixation)
 `Box(-1, 1, (n,), float32)` over `motors` (default: left_pan, left_tilt, right_pan, right_tilt;
@@ -65,7 +70,7 @@ another with the same kwargs, and give vector envs factories (`gym.make_vec`, `S
 ## Arguments
 | kwarg | default | meaning |
 |---|---|---|
-| `task` | "fixation" | "fixation" or "none" |
+| `task` | "fixation" | a registered task: "fixation", "pursuit" or "none" |
 | `control` | "saccade" | "saccade" (a step is a settled saccade) or "frame" (a 60 Hz tick) |
 | `obs_mode` | "features" | "features", "pixels" or "both" |
 | `action_mode` | "relative" | "relative" or "absolute" |
@@ -245,7 +250,7 @@ class DijitEnv(gym.Env):
     # ---- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._check_open()
-        options = check_reset_options(options)
+        options = check_reset_options(options, self.task_model.check_target_option)
         if options.get("target") is not None and simulation_access(self.head) is None:
             raise ValueError("reset option 'target' needs the simulation; on the real head the experimenter places it")
         if options.get("target") is not None and not self.task_model.takes_target_option:

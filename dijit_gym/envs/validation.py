@@ -82,8 +82,9 @@ def check_depth_range(value) -> tuple[float, float]:
     return lo, hi
 
 
-def check_reset_options(options) -> dict:
-    """reset()'s options: {"start": "home"|"previous", "target": {...}}, every value checked."""
+def check_reset_options(options, check_target=None) -> dict:
+    """reset()'s options: {"start": "home"|"previous", "target": {...}}, every value checked
+    (the target by `check_target`, the task's own check; fixation's `check_target_spec` by default)."""
     if options is None:
         return {}
     if not isinstance(options, Mapping):
@@ -95,7 +96,7 @@ def check_reset_options(options) -> dict:
     if out.get("start") is not None:
         check_choice("start", out["start"], STARTS)
     if out.get("target") is not None:
-        out["target"] = check_target_spec(out["target"])
+        out["target"] = (check_target or check_target_spec)(out["target"])
     return out
 
 

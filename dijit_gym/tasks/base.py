@@ -26,6 +26,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dijit_gym.envs.targets import TargetDistribution
+from dijit_gym.envs.validation import check_target_spec
 from dijit_gym.head import CAMERAS, MOTOR_NAMES, Head
 
 PER = ("episode", "trial")
@@ -131,6 +132,10 @@ class Task:
     def from_env(cls, settings: EnvSettings, **kwargs) -> Task:
         """The task for these env settings and its own kwargs (checked here, one clear error each)."""
         return cls(**kwargs)
+
+    def check_target_option(self, spec) -> dict:
+        """reset(options={"target": spec}) checked, one clear error (the default: fixation's)."""
+        return check_target_spec(spec)
 
     def episode_metrics(self, infos: Sequence[dict]) -> dict[str, float]:
         """This task's metrics (`Metric.keys()`) for one episode, from its step infos in order."""
