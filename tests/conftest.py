@@ -48,3 +48,24 @@ def motor_vector(**values) -> np.ndarray:
     for name, v in values.items():
         out[MOTOR_INDEX[name]] = v
     return out
+
+
+@pytest.fixture(scope="session")
+def pursuit_calibration(tmp_path_factory):
+    """Build 0's calibration over the pan range pursuit's horizontal test targets need (a narrow
+    tilt range: quicker than the default grid), and its file."""
+    import gymnasium as gym
+
+    from baselines.homography.calibration import CalibrationConfig, calibrate
+    from baselines.homography.calibration_file import save_calibration
+
+    env = gym.make("Dijit/Pursuit-v0")
+    try:
+        cal = calibrate(
+            env.unwrapped.head, CalibrationConfig(pan_range=(-30, 30), tilt_range=(-10, 10)), progress=False
+        )
+    finally:
+        env.close()
+    path = tmp_path_factory.mktemp("pursuit_calibration") / "build0.json"
+    save_calibration(cal, path)
+    return cal, path

@@ -214,11 +214,8 @@ def test_bad_reset_options_get_one_clear_error(env, options, error, match):
 
 
 @pytest.fixture(scope="module")
-def calibration(env):
-    from baselines.homography.calibration import CalibrationConfig, calibrate
-
-    grid = CalibrationConfig(pan_range=(-30, 30), tilt_range=(-10, 10))  # the targets move horizontally
-    return calibrate(env.unwrapped.head, grid, progress=False)
+def calibration(pursuit_calibration):
+    return pursuit_calibration[0]
 
 
 def _episode_metrics(env, policy, options, seed=0):
@@ -252,12 +249,10 @@ def test_the_homography_pursuit_baseline_tracks_far_better_than_holding_still(en
         assert all(tracked[f"{cam}_catch_up_saccades"] >= 1 for cam in CAMERAS)
 
 
-def test_the_baseline_is_registered_and_refuses_other_tasks(env, calibration, tmp_path):
-    from baselines.homography.calibration_file import save_calibration
+def test_the_baseline_is_registered_and_refuses_other_tasks(env, pursuit_calibration):
     from dijit_gym.evaluation.policies import make_policy
 
-    path = tmp_path / "cal.json"
-    save_calibration(calibration, path)
+    path = pursuit_calibration[1]
     policy = make_policy("homography-pursuit", env, calibration_path=path, progress=False)
     assert policy.latency_ticks == env.unwrapped.task_model.latency_ticks == 3
     fixation = gym.make("Dijit/FixationFrames-v0")

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import os
 
-from dijit_gym.evaluation.policies import policy_names
+from dijit_gym.evaluation.policies import BASELINE, policy_names
+from dijit_gym.tasks import task_names
 
 CLI_CAMERAS = ("twin", "opencv", "ids")
+DEFAULT_EPISODES = 20
 
 
 def image_size(text: str) -> tuple[int, int]:
@@ -93,16 +95,25 @@ def hardware_env_kwargs(args) -> dict:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "evaluate",
-        help="score a saccade policy on the paper's protocol",
-        description="Run the paper's protocol (175 binocular trials: 91 from home, 84 from the previous "
-        "fixation, amplitude bins 58/27/15 %%; 10 x 10 repeatability saccades) and write report.json, "
-        "report.md (beside the paper's numbers) and amplitude_vs_error.png.",
+        help="score a policy on a task (fixation: the paper's protocol)",
+        description="Fixation (the default task): run the paper's protocol (175 binocular trials: 91 from "
+        "home, 84 from the previous fixation, amplitude bins 58/27/15 %%; 10 x 10 repeatability saccades) "
+        "and write report.json, report.md (beside the paper's numbers) and amplitude_vs_error.png. Other "
+        "tasks: run --episodes seeded episodes and write report.json, report.md and metrics.png with the "
+        "task's own metrics.",
+    )
+    p.add_argument(
+        "--task",
+        default="fixation",
+        metavar="|".join(task_names()),
+        help="the task to score on (default fixation)",
     )
     p.add_argument(
         "--policy",
-        default="homography",
-        metavar="|".join(policy_names()),
-        help="homography (calibrates the build first if needed), naive, random, or ppo:PATH",
+        default=BASELINE,
+        metavar="|".join((BASELINE, *policy_names())),
+        help="baseline (the task's own: homography for fixation, homography-pursuit for pursuit; the "
+        "homography ones calibrate the build first if needed), naive, random, or ppo:PATH",
     )
     add_build_arguments(p)
     add_backend_arguments(p)
@@ -118,22 +129,29 @@ def register(subparsers) -> None:
         metavar="PATH",
         help="calibration file (default: the user cache, ~/.cache/dijit-gym/calibrations)",
     )
-    p.add_argument("--seed", type=int, default=0, help="protocol seed: targets, starts (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="protocol or episode seed: targets, starts (default 0)")
     p.add_argument(
         "--trials",
         type=int,
         nargs=2,
-        default=(91, 84),
+        default=None,
         metavar=("HOME", "PREVIOUS"),
-        help="trials starting from home and from the previous fixation (default 91 84)",
+        help="fixation: trials starting from home and from the previous fixation (default 91 84)",
     )
     p.add_argument(
         "--repeatability",
         type=int,
         nargs=2,
-        default=(10, 10),
+        default=None,
         metavar=("POSITIONS", "REPEATS"),
-        help="repeatability test size, 0 0 to skip (default 10 10)",
+        help="fixation: repeatability test size, 0 0 to skip (default 10 10)",
+    )
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"tasks other than fixation: seeded episodes to score (default {DEFAULT_EPISODES})",
     )
     p.add_argument(
         "--obs-mode",
@@ -155,15 +173,27 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from dijit_gym.evaluation.evaluate import default_out_dir, evaluate
+    from dijit_gym.evaluation.policies import resolve_policy
     from dijit_gym.evaluation.protocol import ProtocolConfig
     from dijit_gym.evaluation.report import markdown_table
+    from dijit_gym.tasks import get_task
 
+    task = get_task(args.task)
+    policy = resolve_policy(args.policy, task)
+    if not task.paper_protocol:
+        return _run_episodes(args, task, policy)
+    if args.episodes is not None:
+        raise ValueError(
+            f"--episodes is for tasks scored by episodes; task {task.name!r} takes --trials and --repeatability"
+        )
+    trials = args.trials if args.trials is not None else (91, 84)
+    repeatability = args.repeatability if args.repeatability is not None else (10, 10)
     detector = {} if args.detector is None else {"detector": args.detector}
     config = ProtocolConfig(
-        n_home=args.trials[0],
-        n_previous=args.trials[1],
-        repeat_positions=args.repeatability[0],
-        repeats=args.repeatability[1],
+        n_home=trials[0],
+        n_previous=trials[1],
+        repeat_positions=repeatability[0],
+        repeats=repeatability[1],
         seed=args.seed,
         **detector,
     )
@@ -171,9 +201,9 @@ def run(args) -> int:
     if env_kwargs and args.detector is not None:
         raise ValueError("--detector chooses the simulated head's detector; a hardware head detects with its own")
     build = build_of(args)
-    out = args.out if args.out is not None else default_out_dir(args.policy, "hardware" if env_kwargs else build)
+    out = args.out if args.out is not None else default_out_dir(policy, "hardware" if env_kwargs else build)
     report, out_dir = evaluate(
-        args.policy,
+        policy,
         build=build,
         out_dir=out,
         config=config,
@@ -186,4 +216,49 @@ def run(args) -> int:
     )
     print(markdown_table(report))
     print(f"wrote {out_dir}/report.json, report.md, amplitude_vs_error.png")
+    return 0
+
+
+def _run_episodes(args, task, policy: str) -> int:
+    """`dijit evaluate --task NAME` for a task scored by episodes (every input checked first)."""
+    from dijit_gym.evaluation.evaluate import METRICS_PLOT_NAME, check_report_dir, default_out_dir, evaluate_task
+    from dijit_gym.evaluation.protocol import DETECTORS
+    from dijit_gym.evaluation.task_report import markdown_task_table
+
+    if args.trials is not None or args.repeatability is not None:
+        raise ValueError(
+            f"--trials and --repeatability are the fixation protocol's; task {task.name!r} takes --episodes"
+        )
+    episodes = DEFAULT_EPISODES if args.episodes is None else args.episodes
+    if episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {episodes}")
+    if args.detector is not None and args.detector not in DETECTORS:
+        raise ValueError(f"--detector must be one of {', '.join(DETECTORS)}, got {args.detector!r}")
+    env_kwargs = hardware_env_kwargs(args)
+    if env_kwargs and args.detector is not None:
+        raise ValueError("--detector chooses the simulated head's detector; a hardware head detects with its own")
+    build = build_of(args)
+    out = (
+        args.out
+        if args.out is not None
+        else default_out_dir(f"{task.name}_{policy}", "hardware" if env_kwargs else build)
+    )
+    check_report_dir(out)
+    report, out_dir = evaluate_task(
+        task.name,
+        policy,
+        build=build,
+        out_dir=out,
+        episodes=episodes,
+        seed=args.seed,
+        calibration_path=args.calibration,
+        obs_mode=args.obs_mode,
+        image_size=args.image_size,
+        backend=args.backend,
+        env_kwargs=env_kwargs,
+        detector=args.detector,
+        progress=not args.no_progress,
+    )
+    print(markdown_task_table(report))
+    print(f"wrote {out_dir}/report.json, report.md, {METRICS_PLOT_NAME}")
     return 0

@@ -16,7 +16,20 @@ def policy_names() -> tuple[str, ...]:
 
 
 def make_policy(spec: str, env, *, calibration_path=None, seed: int = 0, progress: bool = True):
-    """A `predict()` policy for `env` (a `Dijit/Fixation-v0` env) from its command-line name."""
+    """A `predict()` policy for `env` from its command-line name (see `resolve_policy` for `baseline`)."""
     ep, arg = registry.find(registry.POLICIES, spec, "policy")
     factory = registry.load(ep, "policy")
     return factory(env, arg, calibration_path=calibration_path, seed=seed, progress=progress)
+
+
+BASELINE = "baseline"
+
+
+def resolve_policy(spec: str, task) -> str:
+    """`spec`, or for "baseline" the registered baseline of `task` (a `TaskSpec`)."""
+    if spec != BASELINE:
+        return spec
+    name = task.task.baseline_policy
+    if name is None:
+        raise ValueError(f"task {task.name!r} names no baseline policy; give --policy NAME")
+    return name

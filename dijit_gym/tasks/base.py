@@ -133,6 +133,10 @@ class Task:
         """The task for these env settings and its own kwargs (checked here, one clear error each)."""
         return cls(**kwargs)
 
+    def episode_condition(self, reset_info: dict) -> str | None:
+        """What an episode's reset drew that its metrics are grouped by in reports (None: no groups)."""
+        return None
+
     def check_target_option(self, spec) -> dict:
         """reset(options={"target": spec}) checked, one clear error (the default: fixation's)."""
         return check_target_spec(spec)

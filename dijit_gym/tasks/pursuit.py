@@ -220,6 +220,9 @@ class PursuitTask(Task):
     def episode_metrics(self, infos) -> dict[str, float]:
         return pursuit_metrics(infos)
 
+    def episode_condition(self, reset_info: dict) -> str:
+        return reset_info["trajectory"]["kind"]
+
     # ---- internals ------------------------------------------------------------------------
     def _move_target(self) -> None:
         offset = self.trajectory.offset_deg(self._tick / TICK_HZ)
