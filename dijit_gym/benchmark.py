@@ -35,7 +35,9 @@ from dijit_gym.sim.render import (
 )
 from dijit_gym.sim.tick_loop import c_kernel_available
 
-TARGETS = {"features_overhead_ratio_max": 1.5, "pixels_env_steps_per_s_min": 400}
+TARGETS = {"features_overhead_ratio_max": 1.5, "pixels_env_steps_per_s_min": 400, "task_vs_fixation_frames_min": 0.8}
+# The reference the tasks scored by episodes are measured against: the frame-level fixation env.
+FIXATION_FRAMES = "Dijit/FixationFrames"
 MAX_SECONDS = 3600.0  # per measurement; more is a typo, not a benchmark
 
 
@@ -55,8 +57,8 @@ def missed_targets(result: dict) -> list[str]:
 class _EnvRunner:
     """One env taking random saccades (drawn beforehand: the policy's time is not the env's)."""
 
-    def __init__(self, obs_mode: str, seed: int = 0):
-        self.env = gym.make("Dijit/Fixation-v0", obs_mode=obs_mode, build=1)
+    def __init__(self, obs_mode: str, seed: int = 0, env_id: str = "Dijit/Fixation-v0", **make_kwargs):
+        self.env = gym.make(env_id, obs_mode=obs_mode, build=1, **make_kwargs)
         self.head = self.env.unwrapped.head
         self.pixels = obs_mode != "features"
         self.env.reset(seed=seed)
@@ -216,8 +218,52 @@ def _measure(obs_mode: str, seconds: float, rounds: int) -> dict:
     }
 
 
+def task_env_ids() -> dict[str, str]:
+    """The tasks scored by episodes (name -> newest registered env id): pursuit and its kin."""
+    from dijit_gym.tasks import get_task, task_names
+
+    specs = [get_task(name) for name in task_names()]
+    return {spec.name: spec.env_id for spec in specs if not spec.paper_protocol and spec.task.metrics}
+
+
+def _measure_tasks(seconds: float, rounds: int) -> dict:
+    """Each task env beside the frame-level fixation env, features mode, the fast (projection)
+    detector, random actions: in alternating rounds, so both see the same machine."""
+    from dijit_gym.tasks.base import latest_env_id
+
+    reference = latest_env_id(FIXATION_FRAMES)
+    ids = {"fixation_frames": reference, **task_env_ids()}
+    fast = {"head_kwargs": {"target_detector": "projection"}}
+    runners = {name: _EnvRunner("features", env_id=env_id, **fast) for name, env_id in ids.items()}
+    rates: dict[str, list[float]] = {name: [] for name in runners}
+    totals = {name: [0, 0.0] for name in runners}
+    for _ in range(rounds):
+        for name, runner in runners.items():
+            run = runner.run(seconds / rounds)
+            rates[name].append(run["steps"] / run["s"])
+            totals[name][0] += run["steps"]
+            totals[name][1] += run["s"]
+    for runner in runners.values():
+        runner.close()
+    out = {"reference": reference, "detector": "projection", "obs_mode": "features"}
+    for name, env_id in ids.items():
+        entry = {
+            "env_id": env_id,
+            "env_steps_per_s": totals[name][0] / totals[name][1],
+            "env_steps_per_s_median_round": statistics.median(rates[name]),
+        }
+        if name != "fixation_frames":
+            ratios = [a / b for a, b in zip(rates[name], rates["fixation_frames"])]
+            entry["vs_fixation_frames"] = entry["env_steps_per_s"] / out["fixation_frames"]["env_steps_per_s"]
+            entry["vs_fixation_frames_median_round"] = statistics.median(ratios)
+            entry["vs_fixation_frames_rounds"] = [round(r, 3) for r in ratios]
+        out[name] = entry
+    return out
+
+
 def run_env_benchmark(seconds: float = 3.0, rounds: int = 7) -> dict:
-    """Env steps per second in features and pixels modes, each beside its floor."""
+    """Env steps per second in features and pixels modes, each beside its floor; and each task
+    env scored by episodes beside the frame-level fixation env (`tasks`)."""
     seconds = check_seconds(seconds)
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1:
         raise ValueError(f"rounds must be a positive integer, got {rounds!r}")
@@ -227,9 +273,13 @@ def run_env_benchmark(seconds: float = 3.0, rounds: int = 7) -> dict:
     }
     for mode in ("features", "pixels"):
         out[mode] = _measure(mode, seconds, rounds)
+    out["tasks"] = _measure_tasks(seconds, rounds)
     out["targets"] = TARGETS
     out["pass"] = {
         "features_overhead": out["features"]["overhead_ratio"] <= TARGETS["features_overhead_ratio_max"],
         "pixels_rate": out["pixels"]["env_steps_per_s_median_round"] >= TARGETS["pixels_env_steps_per_s_min"],
     }
+    for name in task_env_ids():
+        ratio = out["tasks"][name]["vs_fixation_frames_median_round"]
+        out["pass"][f"{name}_vs_fixation_frames"] = ratio >= TARGETS["task_vs_fixation_frames_min"]
     return out

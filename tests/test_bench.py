@@ -96,3 +96,18 @@ def test_the_render_floor_has_the_envs_settings_and_draws_the_envs_picture():
     assert floor_image.shape == env_image.shape == (size[1], size[0], 3)
     diff = np.abs(floor_image.astype(int) - env_image.astype(int))
     assert diff.mean() < 0.05 and diff.max() <= 2
+
+
+def test_bench_sets_each_task_env_beside_the_frame_level_fixation_env(monkeypatch, capsys):
+    monkeypatch.setitem(benchmark.TARGETS, "task_vs_fixation_frames_min", 1e9)  # no env is that fast
+    assert main(["bench", "--seconds", "0.05"]) == 1
+    result = json.loads(capsys.readouterr().out)
+    tasks = result["tasks"]
+    assert tasks["reference"] == tasks["fixation_frames"]["env_id"] and "FixationFrames" in tasks["reference"]
+    assert tasks["pursuit"]["env_id"] == "Dijit/Pursuit-v0" and tasks["detector"] == "projection"
+    pursuit = tasks["pursuit"]
+    assert pursuit["vs_fixation_frames"] == pytest.approx(
+        pursuit["env_steps_per_s"] / tasks["fixation_frames"]["env_steps_per_s"]
+    )
+    assert len(pursuit["vs_fixation_frames_rounds"]) == 7 and result["pass"]["pursuit_vs_fixation_frames"] is False
+    assert benchmark.task_env_ids() == {"pursuit": "Dijit/Pursuit-v0"}

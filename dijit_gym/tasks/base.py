@@ -76,15 +76,20 @@ class TaskSpec:
     @property
     def env_id(self) -> str:
         """The newest registered version of `env_name` (e.g. Dijit/Pursuit-v0)."""
-        import gymnasium as gym
+        return latest_env_id(self.env_name)
 
-        import dijit_gym  # noqa: F401  (registers the ids)
 
-        prefix = f"{self.env_name}-v"
-        versions = [int(i[len(prefix) :]) for i in gym.registry if i.startswith(prefix) and i[len(prefix) :].isdigit()]
-        if not versions:
-            raise ValueError(f"task {self.name!r}: no env {self.env_name}-vN is registered")
-        return f"{prefix}{max(versions)}"
+def latest_env_id(env_name: str) -> str:
+    """`env_name`-vN for the largest N registered with Gymnasium; ValueError if none is."""
+    import gymnasium as gym
+
+    import dijit_gym  # noqa: F401  (registers the ids)
+
+    prefix = f"{env_name}-v"
+    versions = [int(i[len(prefix) :]) for i in gym.registry if i.startswith(prefix) and i[len(prefix) :].isdigit()]
+    if not versions:
+        raise ValueError(f"no env {env_name}-vN is registered")
+    return f"{prefix}{max(versions)}"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -231,9 +231,11 @@ class PursuitTask(Task):
         self._access.place_target(self._eyes + self.trajectory.depth_m * ray, facing=self._eyes)
 
     def _truth(self, head: Head) -> dict:
-        """This tick's ground truth: per eye the retinal error, gaze and target direction."""
+        """This tick's ground truth: per eye the retinal error, gaze and target direction.
+        (Plain floats: this runs every tick.)"""
         t = self._tick / TICK_HZ
         sim, target = self._access.head, self._access.target_position
+        tx, ty, tz = target.tolist()
         info = {"time_s": t, "scored": t >= SCORED_FROM_S, "steady": self.trajectory.steady(t)}
         for cam in CAMERAS:
             pixel = sim.project(cam, target)
@@ -243,15 +245,16 @@ class PursuitTask(Task):
                 else angle_from_center(head.intrinsics(cam), pixel).total_deg
             )
             rot, centre = sim.camera_pose(cam)
+            (_, _, ax), (_, _, ay), (_, _, az) = rot.tolist()
+            cx, cy, cz = centre.tolist()
             info[f"{cam}_error_deg"] = err
-            info[f"{cam}_gaze_deg"] = self._angles(rot[:, 2])
-            info[f"{cam}_target_deg"] = self._angles(target - centre)
+            info[f"{cam}_gaze_deg"] = self._angles(ax, ay, az)
+            info[f"{cam}_target_deg"] = self._angles(tx - cx, ty - cy, tz - cz)
         return info
 
-    def _angles(self, direction) -> tuple[float, float]:
+    def _angles(self, dx: float, dy: float, dz: float) -> tuple[float, float]:
         """(right, up) angles in deg of a world direction in the frame of the gaze at reset."""
         (fx, fy, fz), (rx, ry, rz), (ux, uy, uz) = self._basis
-        dx, dy, dz = (float(v) for v in direction)
         f, r, u = dx * fx + dy * fy + dz * fz, dx * rx + dy * ry + dz * rz, dx * ux + dy * uy + dz * uz
         return math.degrees(math.atan2(r, f)), math.degrees(math.atan2(u, math.hypot(r, f)))
 
