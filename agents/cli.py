@@ -38,11 +38,18 @@ def _build(text: str):
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
-        help="train a PPO fixation agent (stable-baselines3)",
-        description="Train PPO on Dijit/Fixation-v0 and save model.zip, vecnormalize.pkl and config.json "
-        "in --out. Defaults: the preset of --agent (agents/presets.py, docs/agents.md).",
+        help="train a PPO agent (stable-baselines3) on fixation or pursuit",
+        description="Train PPO on Dijit/Fixation-v0 (--task pursuit: Dijit/Pursuit-v0) and save model.zip, "
+        "vecnormalize.pkl and config.json in --out. Defaults: the preset of --agent and --task "
+        "(agents/presets.py, docs/agents.md).",
     )
     p.add_argument("--agent", choices=("features", "pixels"), default=None, help="default: features")
+    p.add_argument(
+        "--task",
+        choices=("fixation", "pursuit"),
+        default=None,
+        help="the task to train on (default fixation; pursuit: Dijit/Pursuit-v0, features agent)",
+    )
     builds = p.add_mutually_exclusive_group()
     builds.add_argument(
         "--builds",
@@ -91,9 +98,15 @@ def config_from_args(args):
     from agents.presets import preset
     from agents.train import config_with
 
-    config = read_config_file(args.config)[0] if args.config else preset(args.agent or "features", builds=args.builds)
+    task = args.task or "fixation"
+    if args.config:
+        config = read_config_file(args.config)[0]
+    else:
+        config = preset(args.agent or "features", builds=args.builds, task=task)
     if args.config and args.agent is not None and config.agent != args.agent:
         raise ValueError(f"--config is a {config.agent} agent's, --agent says {args.agent}")
+    if args.config and args.task is not None and config.task != args.task:
+        raise ValueError(f"--config is a {config.task} agent's, --task says {args.task}")
     changes = {
         "total_timesteps": args.timesteps,
         "n_envs": args.n_envs,
@@ -121,12 +134,18 @@ def run(args) -> int:
 
     config = config_from_args(args)
     label = "single" if len(config.build_seeds) == 1 else "distribution"
-    out = args.out or os.path.join("runs", f"{config.agent}_{label}")
+    name = f"{config.agent}_{label}" if config.task == "fixation" else f"{config.task}_{config.agent}_{label}"
+    out = args.out or os.path.join("runs", name)
+    if args.compare_builds and config.task != "fixation":
+        raise ValueError(
+            f"--compare-builds runs the fixation protocol; score a {config.task} agent with "
+            f"`dijit evaluate --task {config.task} --policy ppo:{out}`"
+        )
     check_torch_device(config.device)
     check_run_folder(out, args.overwrite)
     partial = staging_folder(out)
     print(
-        f"training a {config.agent} agent for {config.total_timesteps} steps on builds "
+        f"training a {config.agent} agent ({config.task}) for {config.total_timesteps} steps on builds "
         f"{list(config.build_seeds)} into {partial}, renamed to {out} when done "
         f"(tensorboard --logdir {partial}/tb)"
     )

@@ -88,6 +88,8 @@ class AgentConfig:
     """
 
     agent: str = "features"
+    task: str = "fixation"  # a registered task (dijit_gym.tasks); its newest env id is trained on
+    history: int = 1  # features agent: how many of the latest observations it sees (1: the latest only)
     total_timesteps: int = 300_000
     n_envs: int = 16
     vec_env: str = "dummy"  # in-process; "subproc" runs each env in its own process
@@ -117,6 +119,7 @@ class AgentConfig:
             self.ppo = PPOParams(**self.ppo)
         check_field_types(self)
         _check_choice("agent", self.agent, AGENT_KINDS)
+        _check_task(self.task)
         _check_choice("vec_env", self.vec_env, VEC_ENVS)
         self.build_seeds = tuple(self.build_seeds)
         self.image_size = tuple(int(x) for x in self.image_size)
@@ -136,6 +139,14 @@ class AgentConfig:
             raise ValueError("total_timesteps, n_envs and torch_threads must be positive")
         if self.eval_freq < 0 or self.checkpoint_freq < 0 or min(self.eval_trials) < 0 or self.eval_trials[0] < 1:
             raise ValueError("eval_freq and checkpoint_freq must be >= 0; eval_trials needs >= 1 from home")
+        if self.history < 1 or (self.history > 1 and self.agent != "features"):
+            raise ValueError(f"history must be >= 1, and above 1 only for the features agent, got {self.history!r}")
+        if self.task != "fixation" and (self.eval_freq or self.wide_amplitude_prob):
+            raise ValueError(
+                f"eval_freq and wide_amplitude_prob are the fixation task's (its protocol, its targets); for "
+                f"task {self.task!r} set both to 0 and score the agent with "
+                f"`dijit evaluate --task {self.task} --policy ppo:PATH`"
+            )
         if not 0 <= self.wide_amplitude_prob <= 1:
             raise ValueError(f"wide_amplitude_prob must be in [0, 1], got {self.wide_amplitude_prob!r}")
         if self.clip_obs <= 0:
@@ -204,6 +215,14 @@ def read_config_file(path: str | os.PathLike) -> tuple[AgentConfig, dict]:
         return AgentConfig.from_dict(data), summary
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None
+
+
+def _check_task(task) -> None:
+    from dijit_gym.tasks import task_names
+
+    names = tuple(n for n in task_names() if n != "none")
+    if task not in names:
+        raise ValueError(f"task must be one of {names}, got {task!r}")
 
 
 def _check_choice(name: str, value, allowed: tuple) -> None:

@@ -9,10 +9,10 @@ from __future__ import annotations
 import os
 
 from agents.config import AgentConfig
-from agents.wrappers import FEATURE_NORM_KEYS, ProtocolResets, ScaledFeatures, WideAmplitudes
+from agents.wrappers import FEATURE_NORM_KEYS, FeatureHistory, ProtocolResets, ScaledFeatures, WideAmplitudes
 
 ENV_ID = "Dijit/Fixation-v0"
-MONITOR_INFO_KEYS = ("left_error_deg", "right_error_deg")  # the last saccade's, per episode
+MONITOR_INFO_KEYS = ("left_error_deg", "right_error_deg")  # the last step's, per episode (both tasks have them)
 
 
 def build_kwargs(build) -> dict:
@@ -34,13 +34,23 @@ def make_env(
     import dijit_gym  # noqa: F401  (registers the ids)
 
     kwargs = {**config.env_kwargs, **(env_kwargs or {})}
-    env = gym.make(ENV_ID, obs_mode=config.obs_mode, image_size=config.image_size, **build_kwargs(build), **kwargs)
+    env_id = ENV_ID if config.task == "fixation" else task_env_id(config.task)
+    env = gym.make(env_id, obs_mode=config.obs_mode, image_size=config.image_size, **build_kwargs(build), **kwargs)
     env = Monitor(env, monitor_path, info_keywords=MONITOR_INFO_KEYS)
     if training and config.wide_amplitude_prob > 0:
         env = WideAmplitudes(env, config.wide_amplitude_prob)
     if config.agent == "features":
         env = ScaledFeatures(env)
+        if config.history > 1:
+            env = FeatureHistory(env, config.history)
     return env
+
+
+def task_env_id(task: str) -> str:
+    """The newest registered env id of `task`."""
+    from dijit_gym.tasks import get_task
+
+    return get_task(task).env_id
 
 
 def _env_fn(config: AgentConfig, build, rank: int, log_dir: str | None, env_kwargs: dict | None = None):

@@ -21,7 +21,7 @@ import numpy as np
 
 from agents.config import FORMAT, FORMAT_VERSION, AgentConfig, read_config_file
 from agents.train import CONFIG_NAME, MODEL_NAME, VECNORM_NAME
-from agents.wrappers import scale_features
+from agents.wrappers import HistoryStack, scale_features
 
 
 class AgentFileError(ValueError):
@@ -67,18 +67,35 @@ class TrainedAgentPolicy:
     def obs_mode(self) -> str:
         return self.config.obs_mode
 
-    def preprocess(self, observation: dict) -> dict:
+    def preprocess(self, observation: dict, episode_start=None) -> dict:
         obs = {k: np.asarray(v) for k, v in observation.items()}
         if self.config.agent == "features":
             obs = scale_features(obs, self.config.image_size)
+            if self.config.history > 1:
+                obs = self._stacked(obs, episode_start)
         else:
             obs = {k: obs[k] for k in ("left", "right", "motors")}
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs)
         return obs
 
+    def _stacked(self, obs: dict, episode_start) -> dict:
+        """The agent's observation history, one stack per env of a batch (as in training:
+        `agents.wrappers.FeatureHistory`); `episode_start` (or a new batch size) restarts it."""
+        batched = obs["target_visible"].ndim == 2
+        n = len(obs["target_visible"]) if batched else 1
+        starts = np.zeros(n, bool) if episode_start is None else np.asarray(episode_start, bool).copy().reshape(n)
+        stacks = getattr(self, "_stacks", None)
+        if stacks is None or len(stacks) != n:
+            stacks = self._stacks = [HistoryStack(self.config.history) for _ in range(n)]
+            starts[:] = True
+        rows = [
+            stacks[b].push({k: (v[b] if batched else v) for k, v in obs.items()}, bool(starts[b])) for b in range(n)
+        ]
+        return {k: np.stack([r[k] for r in rows]) if batched else rows[0][k] for k in obs}
+
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        action, _ = self.model.predict(self.preprocess(observation), deterministic=deterministic)
+        action, _ = self.model.predict(self.preprocess(observation, episode_start), deterministic=deterministic)
         return action.astype(np.float32), state
 
 
@@ -158,6 +175,9 @@ def check_env_matches(config: AgentConfig, env) -> None:
     """AgentFileError unless `env` offers the observations and actions the agent was trained on."""
     base = env.unwrapped
     problems = []
+    task = getattr(base, "task", None)
+    if task is not None and task != config.task:
+        problems.append(f"task {config.task!r} (the env has {task!r}; `dijit evaluate` takes --task {config.task})")
     obs_mode = getattr(base, "obs_mode", None)
     needed = {
         "features": {"target_px", "target_visible", "motors", "imu"},

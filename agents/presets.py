@@ -10,12 +10,19 @@ from agents.config import AgentConfig, PPOParams
 DISTRIBUTION_BUILDS = tuple(range(1, 17))
 
 
-def preset(agent: str = "features", *, builds: str = "single") -> AgentConfig:
+PRESET_TASKS = ("fixation", "pursuit")
+
+
+def preset(agent: str = "features", *, builds: str = "single", task: str = "fixation") -> AgentConfig:
     """The default config of `agent` ("features" | "pixels") over one build (seed 0) or the
-    distribution `DISTRIBUTION_BUILDS` (`builds="distribution"`)."""
+    distribution `DISTRIBUTION_BUILDS` (`builds="distribution"`), for `task` (fixation or pursuit)."""
     if builds not in ("single", "distribution"):
         raise ValueError(f"builds must be 'single' or 'distribution', got {builds!r}")
+    if task not in PRESET_TASKS:
+        raise ValueError(f"task must be one of {PRESET_TASKS} (the tasks with a preset), got {task!r}")
     build_seeds = (0,) if builds == "single" else DISTRIBUTION_BUILDS
+    if task == "pursuit":
+        return pursuit_preset(agent, build_seeds)
     if agent == "features":
         return AgentConfig(agent="features", build_seeds=build_seeds, device="cpu")
     if agent == "pixels":
@@ -41,6 +48,40 @@ def preset(agent: str = "features", *, builds: str = "single") -> AgentConfig:
             device="auto",
         )
     raise ValueError(f"agent must be 'features' or 'pixels', got {agent!r}")
+
+
+def pursuit_preset(agent: str, build_seeds: tuple) -> AgentConfig:
+    """`Dijit/Pursuit-v0`'s features agent (an untuned starting point: docs/agents.md). It sees its
+    last 8 observations (133 ms), since detections arrive late and a velocity needs more than one
+    frame; gamma 0.9 since an action shows in the error only after the visual latency; small
+    action noise (exp(-2) of 10 deg per tick) for sub-degree tracking."""
+    if agent != "features":
+        raise ValueError(f"task 'pursuit' has a preset for the features agent only, got {agent!r}")
+    ppo = PPOParams(
+        learning_rate=3e-4,
+        n_steps=180,  # one whole episode per env and rollout
+        batch_size=720,
+        n_epochs=10,
+        gamma=0.9,
+        gae_lambda=0.95,
+        log_std_init=-2.0,
+        net_arch_pi=(256, 256),
+        net_arch_vf=(256, 256),
+    )
+    return AgentConfig(
+        agent="features",
+        task="pursuit",
+        history=8,
+        total_timesteps=1_000_000,
+        n_envs=8,
+        build_seeds=build_seeds,
+        env_kwargs={"max_delta_deg": 10.0},
+        wide_amplitude_prob=0.0,
+        ppo=ppo,
+        eval_freq=0,
+        checkpoint_freq=200_000,
+        device="cpu",
+    )
 
 
 def tiny(config: AgentConfig, timesteps: int = 64) -> AgentConfig:

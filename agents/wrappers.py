@@ -74,6 +74,51 @@ class ScaledFeatures(gym.ObservationWrapper):
         return scale_features(observation, self.image_size)
 
 
+class HistoryStack:
+    """The last `length` observations of one env, stacked per key on a new first axis (oldest
+    first); after a reset the first observation fills every slot."""
+
+    def __init__(self, length: int):
+        self.length = length
+        self._stack: dict[str, np.ndarray] | None = None
+
+    def push(self, obs: dict, start: bool) -> dict:
+        if start or self._stack is None:
+            self._stack = {k: np.repeat(np.asarray(v)[None], self.length, axis=0) for k, v in obs.items()}
+        else:
+            for k, v in obs.items():
+                self._stack[k] = np.concatenate([self._stack[k][1:], np.asarray(v)[None]], axis=0)
+        return {k: v.copy() for k, v in self._stack.items()}
+
+
+def stacked_space(space: spaces.Dict, length: int) -> spaces.Dict:
+    """`space` with each Box repeated `length` times along a new first axis."""
+    return spaces.Dict(
+        {
+            k: spaces.Box(np.repeat(b.low[None], length, 0), np.repeat(b.high[None], length, 0), dtype=b.dtype)
+            for k, b in space.spaces.items()
+        }
+    )
+
+
+class FeatureHistory(gym.Wrapper):
+    """The features agent's view with memory: its last `length` scaled observations (a target that
+    moves, seen late, needs more than the latest frame)."""
+
+    def __init__(self, env: gym.Env, length: int):
+        super().__init__(env)
+        self.stack = HistoryStack(length)
+        self.observation_space = stacked_space(env.observation_space, length)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self.stack.push(obs, start=True), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return self.stack.push(obs, start=False), reward, terminated, truncated, info
+
+
 class WideAmplitudes(gym.Wrapper):
     """Training targets: with probability `prob`, an amplitude uniform in `amplitude_deg` instead of
     the paper's bins (58 % below 6 deg), so the large saccades get their share of the data."""

@@ -279,3 +279,69 @@ def test_protocol_resets_place_a_target_its_planned_depth_cannot_hold():
     env = ProtocolResets(_env(), plan)
     _, info = env.reset()
     assert max(info["amplitude_deg"].values()) > 12.0  # still a target of the planned (top) bin
+
+
+def test_a_pursuit_agent_trains_from_its_preset_and_acts_with_the_history_it_trained_on(tmp_path):
+    """`dijit train --task pursuit`'s preset, tiny: it trains, its config says its task and history,
+    the loaded policy stacks observations as the training wrapper did, and a fixation env is refused."""
+    from agents.envs import make_env
+    from agents.policy import TrainedAgentPolicy
+    from agents.train import train
+
+    config = tiny(preset("features", task="pursuit"), timesteps=64)
+    assert (config.task, config.history, config.eval_freq, config.env_kwargs) == (
+        "pursuit",
+        8,
+        0,
+        {"max_delta_deg": 10.0},
+    )
+    summary = train(config, tmp_path, progress_bar=False, tensorboard=False)
+    assert summary["status"] == "done"
+    saved = json.loads((tmp_path / "config.json").read_text())
+    assert (saved["task"], saved["history"]) == ("pursuit", 8)
+    env = gym.make("Dijit/Pursuit-v0", build_seed=0)
+    wrapped = make_env(config, 0)
+    try:
+        policy = load_policy(tmp_path, env)
+        bare = TrainedAgentPolicy(policy.model, policy.config)  # no normaliser: the raw stack
+        obs, _ = env.reset(seed=4)
+        seen, _ = wrapped.reset(seed=4)
+        rng = np.random.default_rng(0)
+        for step in range(12):
+            stacked = bare.preprocess(obs, episode_start=np.array([step == 0]))
+            for key, value in seen.items():
+                np.testing.assert_allclose(stacked[key], value, rtol=1e-6, err_msg=f"{key} at step {step}")
+            assert stacked["target_offset"].shape == (8, 2, 2)
+            action, _ = policy.predict(obs, episode_start=np.array([step == 0]))
+            assert env.action_space.contains(action)
+            a = rng.uniform(-0.5, 0.5, 4).astype(np.float32)
+            obs = env.step(a)[0]
+            seen = wrapped.step(a)[0]
+        with pytest.raises(AgentFileError, match="task 'pursuit' \\(the env has 'fixation'"):
+            load_policy(tmp_path, _env())
+    finally:
+        env.close()
+        wrapped.close()
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: preset("pixels", task="pursuit"), "features agent only"),
+        (lambda: preset("features", task="search"), "task must be one of"),
+        (lambda: AgentConfig(task="pursuit", eval_freq=1000, wide_amplitude_prob=0.0), "eval_freq and wide_amplitude"),
+        (lambda: AgentConfig(task="nothing"), "task must be one of"),
+        (lambda: AgentConfig(agent="pixels", history=4), "history must be >= 1, and above 1 only"),
+    ],
+)
+def test_bad_task_configs_are_refused(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_train_refuses_compare_builds_for_pursuit_before_training(tmp_path, capsys):
+    from dijit_gym.cli import main
+
+    assert main(["train", "--task", "pursuit", "--compare-builds", "0", "--out", str(tmp_path / "r")]) == 2
+    assert "dijit evaluate --task pursuit" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
