@@ -27,11 +27,12 @@ from dijit_gym.head import CAMERAS, MOTOR_HI, MOTOR_LO, PAN_TILT, TICK_HZ
 
 # paper: "The right camera starts moving 33 ms after the left camera" (2 ticks at 60 Hz)
 COMMAND_DELAY_TICKS = {"left": 0, "right": round(0.033 * TICK_HZ)}
-# Tuned on build 0 (6 seeded episodes, default latency): a shorter fit, a smaller jump or a
-# larger hold made the right eye (33 ms later, so a longer loop) oscillate on the servos' play.
+# Tuned on build 0 (the first 8 episodes of `dijit evaluate --task pursuit --seed 0`, default
+# latency): a shorter fit, a smaller jump or a larger hold made the right eye (33 ms later, so a
+# longer loop) oscillate on the servos' play.
 FIT_TICKS = 10  # estimate: 167 ms of detections for the line fit
-HOLD_DEG = 1.0  # estimate: an eye moves when its aim is a whole motor step away (hysteresis)
-JUMP_DEG = 4.0  # estimate: a detection this far (motor deg) off the fitted line is a new target path
+HOLD_DEG = 0.8  # estimate: an eye moves when its aim is most of a motor step away (hysteresis)
+JUMP_DEG = 6.0  # estimate: a detection this far (motor deg) off the fitted line is a new target path
 
 
 class _EyeTrack:
