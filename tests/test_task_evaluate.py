@@ -51,7 +51,9 @@ def test_every_policy_meets_the_same_seeded_episodes_and_a_rerun_is_identical(tm
     "argv, needle",
     [
         (["--task", "pursuit", "--trials", "5", "5"], "--trials and --repeatability are the fixation protocol's"),
-        (["--task", "fixation", "--episodes", "3"], "--episodes is for tasks scored by episodes"),
+        (["--task", "fixation", "--episodes", "3"], "--episodes and --env-kwarg are for tasks scored by episodes"),
+        (["--env-kwarg", "visual_latency_s=0.1"], "--episodes and --env-kwarg are for tasks scored by episodes"),
+        (["--task", "pursuit", "--env-kwarg", "build_seed=3"], "--env-kwarg build_seed: set it with its own option"),
         (["--task", "saccade"], "unknown task 'saccade'; choose one of fixation, none, pursuit"),
         (["--task", "none"], "task 'none' names no baseline policy"),
         (["--task", "pursuit", "--episodes", "0"], "--episodes must be >= 1"),
@@ -81,3 +83,17 @@ def test_fixation_baseline_is_homography_and_keeps_its_protocol_outputs(monkeypa
     assert (config.n_home, config.n_previous, config.repeat_positions, config.repeats) == (91, 84, 10, 10)
     assert resolve_policy("baseline", get_task("pursuit")) == "homography-pursuit"
     assert resolve_policy("naive", get_task("fixation")) == "naive"
+
+
+def test_env_kwargs_reach_the_task_and_the_report_and_bad_ones_are_one_line(tmp_path, capsys):
+    out = tmp_path / "human"
+    argv = ["--policy", "random", "--env-kwarg", "visual_latency_s=0.1", "--env-kwarg", "trajectory=sinusoid"]
+    assert _evaluate(out, *argv) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["env_kwargs"] == {"visual_latency_s": 0.1, "trajectory": "sinusoid"}
+    assert {r["setup"]["visual_latency_ticks"] for r in report["records"]} == {6}
+    assert {r["condition"] for r in report["records"]} == {"sinusoid"}
+    capsys.readouterr()
+    assert _evaluate(tmp_path / "bad", "--policy", "random", "--env-kwarg", "latency=0.1") == 2
+    err = capsys.readouterr().err
+    assert "unexpected keyword arguments ['latency']" in err and err.count("\n") == 1

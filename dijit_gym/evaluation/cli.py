@@ -20,6 +20,19 @@ def image_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def env_kwarg(text: str) -> tuple[str, object]:
+    """--env-kwarg KEY=VALUE: VALUE as JSON where it parses (numbers, lists, true), else a string."""
+    import json
+
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"--env-kwarg takes KEY=VALUE (e.g. visual_latency_s=0.1), got {text!r}")
+    try:
+        return key.strip(), json.loads(value)
+    except json.JSONDecodeError:
+        return key.strip(), value
+
+
 def add_build_arguments(parser: argparse.ArgumentParser) -> None:
     """--build-seed N | --build nominal, shared with `dijit calibrate`."""
     group = parser.add_mutually_exclusive_group()
@@ -147,6 +160,15 @@ def register(subparsers) -> None:
         help="fixation: repeatability test size, 0 0 to skip (default 10 10)",
     )
     p.add_argument(
+        "--env-kwarg",
+        type=env_kwarg,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="tasks other than fixation: a kwarg of the task's env, VALUE as JSON where it parses "
+        "(e.g. visual_latency_s=0.1, the paper's human figure, or trajectory=sinusoid); repeatable",
+    )
+    p.add_argument(
         "--episodes",
         type=int,
         default=None,
@@ -182,9 +204,10 @@ def run(args) -> int:
     policy = resolve_policy(args.policy, task)
     if not task.paper_protocol:
         return _run_episodes(args, task, policy)
-    if args.episodes is not None:
+    if args.episodes is not None or args.env_kwarg:
         raise ValueError(
-            f"--episodes is for tasks scored by episodes; task {task.name!r} takes --trials and --repeatability"
+            f"--episodes and --env-kwarg are for tasks scored by episodes; task {task.name!r} runs the paper's "
+            "protocol (--trials, --repeatability)"
         )
     trials = args.trials if args.trials is not None else (91, 84)
     repeatability = args.repeatability if args.repeatability is not None else (10, 10)
@@ -237,6 +260,11 @@ def _run_episodes(args, task, policy: str) -> int:
     env_kwargs = hardware_env_kwargs(args)
     if env_kwargs and args.detector is not None:
         raise ValueError("--detector chooses the simulated head's detector; a hardware head detects with its own")
+    reserved = {"obs_mode", "image_size", "backend", "build", "build_seed", "port", "hardware_kwargs", "task"}
+    for key, value in args.env_kwarg:
+        if key in reserved:
+            raise ValueError(f"--env-kwarg {key}: set it with its own option (--obs-mode, --build-seed, ...)")
+        env_kwargs[key] = value
     build = build_of(args)
     out = (
         args.out

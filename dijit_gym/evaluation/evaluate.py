@@ -182,7 +182,12 @@ def evaluate_task(
         env_kwargs["head_kwargs"] = with_detector(env_kwargs.get("head_kwargs"), detector)
     build_kw = {"build": build} if isinstance(build, str) else {"build_seed": build}
     env_id = spec.env_id
-    env = gym.make(env_id, obs_mode=obs_mode, image_size=tuple(image_size), backend=backend, **build_kw, **env_kwargs)
+    try:  # a kwarg of the wrong kind is bad input too
+        env = gym.make(
+            env_id, obs_mode=obs_mode, image_size=tuple(image_size), backend=backend, **build_kw, **env_kwargs
+        )
+    except TypeError as exc:
+        raise ValueError(str(exc)) from None
     try:
         pol = make_policy(policy, env, calibration_path=calibration_path, seed=seed, progress=progress)
         t0 = time.perf_counter()
@@ -203,6 +208,7 @@ def evaluate_task(
             obs_mode=obs_mode,
             image_size=list(head.image_size),
             backend=backend,
+            env_kwargs={k: v for k, v in env_kwargs.items() if k not in ("port", "hardware_kwargs", "head_kwargs")},
             detector=(detector or "projection") if backend == "mujoco" else "the hardware head's own",
             wall_s=time.perf_counter() - t0,
             predict_median_ms=float(np.median(predict_ms)) if predict_ms else None,
