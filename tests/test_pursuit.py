@@ -15,6 +15,7 @@ import dijit_gym  # noqa: F401  (registers the ids)
 from dijit_gym.envs.dijit_env import DijitEnv
 from dijit_gym.head import CAMERAS, TICK_HZ
 from dijit_gym.tasks import get_task, pursuit
+from dijit_gym.tasks.base import latest_env_id
 from dijit_gym.tasks.pursuit import EPISODE_TICKS, SPEC, PursuitTask, pursuit_metrics
 
 ENV_ID = SPEC.env_id
@@ -255,7 +256,7 @@ def test_the_baseline_is_registered_and_refuses_other_tasks(env, pursuit_calibra
     path = pursuit_calibration[1]
     policy = make_policy("homography-pursuit", env, calibration_path=path, progress=False)
     assert policy.latency_ticks == env.unwrapped.task_model.latency_ticks == 3
-    fixation = gym.make("Dijit/FixationFrames-v0")
+    fixation = gym.make(latest_env_id("Dijit/FixationFrames"))
     try:
         with pytest.raises(ValueError, match="homography-pursuit drives task 'pursuit'"):
             make_policy("homography-pursuit", fixation, calibration_path=path, progress=False)

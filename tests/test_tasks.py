@@ -102,7 +102,7 @@ def test_a_task_registered_through_an_entry_point_is_made_by_name_with_its_own_k
 
 
 def test_fixation_declares_its_metrics_and_computes_them_from_the_step_infos():
-    env = gym.make("Dijit/Fixation-v0", corrective="always")
+    env = gym.make(dijit_gym.tasks.get_task("fixation").env_id, corrective="always")
     try:
         task = env.unwrapped.task_model
         env.reset(seed=3)
