@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import os
 
+from dijit_gym import registry
 from dijit_gym.evaluation.policies import BASELINE, policy_names
-from dijit_gym.tasks import task_names
 
 CLI_CAMERAS = ("twin", "opencv", "ids")
 DEFAULT_EPISODES = 20
@@ -118,7 +118,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--task",
         default="fixation",
-        metavar="|".join(task_names()),
+        metavar="|".join(registry.names(registry.TASKS)),
         help="the task to score on (default fixation)",
     )
     p.add_argument(
