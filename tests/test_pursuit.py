@@ -165,6 +165,8 @@ def test_the_docstring_tables_match_the_task():
     assert f"within (0, {pursuit.LIMITS['ramp_speed_deg_s'][1]:g}]" in doc
     assert f"in [0, {pursuit.MAX_LATENCY_S:g}] s" in doc
     assert get_task("pursuit") is SPEC and PursuitTask.baseline_policy == "homography-pursuit"
+    taken = " ".join(doc.split("## Arguments")[1].split("## Visual")[0].split())
+    assert all(f"takes `{name}`" in taken for name in PursuitTask.env_kwargs)
 
 
 def test_reward_terms_are_minus_half_each_eyes_error(env):

@@ -181,9 +181,15 @@ class DijitEnv(gym.Env):
         # is checked by the backend as it builds the head.
         check_choice("task", task, task_names())
         spec = get_task(task)
-        _check_task_kwargs(
-            spec, task_kwargs, {name: value for name, value in locals().items() if name in ALL_ENV_KWARGS}
-        )
+        given = {
+            "neck": neck,
+            "corrective": corrective,
+            "corrective_threshold_deg": corrective_threshold_deg,
+            "lost_target_error_deg": lost_target_error_deg,
+            "target_wait_s": target_wait_s,
+            "start_home_prob": start_home_prob,
+        }
+        _check_task_kwargs(spec, task_kwargs, given)
         check_choice("control", control, CONTROLS)
         check_choice("obs_mode", obs_mode, obs_lib.OBS_MODES)
         check_choice("action_mode", action_mode, ACTION_MODES)

@@ -51,9 +51,10 @@ The steady phase: a ramp from 0.3 s after its start to its end; a sinusoid from 
 | `sine_frequency_hz` | (0.2, 1.0) | sinusoid frequencies drawn from, Hz, within (0, 5] |
 | `sine_amplitude_deg` | (3.0, 15.0) | sinusoid amplitudes drawn from, deg, within [0, 20] |
 
-Of `DijitEnv`'s task-level kwargs the task takes none (`neck`, `corrective`, ... given a value
-other than their default are refused); `target_depth_m` sets the depths drawn from, and
-`control` must be "frame".
+Of `DijitEnv`'s task-level kwargs the task takes `lost_target_error_deg` (the error charged
+while the target is behind a camera); the others (`neck`, `corrective`, ...) given a value other
+than their default are refused. `target_depth_m` sets the depths drawn from, and `control` must
+be "frame".
 
 ## Visual latency
 The default, 0.05 s (3 ticks), is an estimate of what capture and detection take on the real
@@ -105,7 +106,7 @@ class PursuitTask(Task):
     motors = EYE_MOTORS
     takes_target_option = True
     starts = ("home",)
-    env_kwargs = ()
+    env_kwargs = ("lost_target_error_deg",)
     metrics = (
         Metric("rms_error_deg", "deg", "RMS retinal error (the paper's angle from the image centre)"),
         Metric("within_1deg", "share", "share of ticks with the retinal error within 1 deg", better="higher"),
