@@ -143,10 +143,12 @@ def test_metrics_of_perfect_still_and_saccadic_tracking():
     still = pursuit_metrics(infos(np.zeros_like(target), np.abs(target[:, 0])))
     assert still["left_gain"] == pytest.approx(0.0) and still["left_catch_up_saccades"] == 0
     assert still["left_rms_error_deg"] == pytest.approx(np.sqrt(np.mean(target[t >= 0.5, 0] ** 2)))
-    # a gaze that lags, then jumps 4 deg in one tick twice: two catch-up saccades, gain kept near 1
+    # a gaze that leaves the target and comes back twice: once in single-tick jumps of 4 deg, once
+    # leaving over two ticks (2.5 deg each: one saccade, not two) and coming back in one
     jumpy = target.copy()
     jumpy[60:90, 0] -= 4.0
-    jumpy[120:150, 0] -= 4.0
+    jumpy[120, 0] -= 2.5
+    jumpy[121:150, 0] -= 5.0
     lagging = pursuit_metrics(infos(jumpy, np.full_like(t, 1.5)))
     assert lagging["left_catch_up_saccades"] == 4  # down and back up, twice
     assert lagging["left_within_1deg"] == 0.0 and lagging["left_within_2deg"] == 1.0
