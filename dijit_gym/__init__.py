@@ -17,6 +17,7 @@ older versions are not kept: their builds are drawn differently.
 FIXATION_ID = f"Dijit/Fixation-v{TWIN_VERSION}"
 FIXATION_FRAMES_ID = f"Dijit/FixationFrames-v{TWIN_VERSION}"
 HEAD_ID = f"Dijit/Head-v{TWIN_VERSION}"
+PURSUIT_ID = f"Dijit/Pursuit-v{TWIN_VERSION}"  # first registered on twin version 1
 
 # String entry points: importing dijit_gym stays cheap (no MuJoCo until an env is made).
 register(
@@ -36,4 +37,10 @@ register(
     entry_point="dijit_gym.envs.dijit_env:DijitEnv",
     max_episode_steps=600,
     kwargs={"task": "none", "control": "frame", "obs_mode": "both"},
+)
+register(
+    id=PURSUIT_ID,
+    entry_point="dijit_gym.envs.dijit_env:DijitEnv",
+    max_episode_steps=180,  # 3 s at 60 Hz (dijit_gym.tasks.pursuit.EPISODE_TICKS)
+    kwargs={"task": "pursuit", "control": "frame", "max_delta_deg": 10.0},
 )

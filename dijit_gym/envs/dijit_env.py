@@ -5,11 +5,16 @@
 |---|---|---|---|---|
 | `Dijit/Fixation-v1` | binocular saccade to an ArUco marker | `saccade` | eye pan/tilt | minus the paper's error, deg |
 | `Dijit/FixationFrames-v1` | the same, frame by frame | `frame` (60 Hz) | eye pan/tilt | minus the error each tick |
+| `Dijit/Pursuit-v1` | keep both eyes on a moving marker, detections late (`dijit_gym.tasks.pursuit`) | `frame` (60 Hz) | eye pan/tilt | minus the retinal error each tick |
 | `Dijit/Head-v1` | none: a base for your own tasks | `frame` | all 9 motors + optics | 0 |
 
 The env composes a head (`backend`), a task (`dijit_gym.tasks`: target placement, detections,
-reward, termination, info), an observation mode and an action mapping; `task="none"` is the
-task that does nothing (`dijit_gym.tasks.base.NoTask`).
+reward, termination, info, metrics), an observation mode and an action mapping; `task="none"` is
+the task that does nothing (`dijit_gym.tasks.base.NoTask`). Tasks register by name (the
+`dijit_gym.tasks` entry points); a task's own kwargs pass through (`gym.make(id, name=value)`,
+documented in the task's module), and a task-level kwarg below that a task does not read
+(`neck`, `corrective`, `corrective_threshold_deg`, `lost_target_error_deg`, `target_wait_s`,
+`start_home_prob`), given a value other than its default, is refused (ValueError) naming it.
 
 ## Action space (fixation)
 `Box(-1, 1, (n,), float32)` over `motors` (default: left_pan, left_tilt, right_pan, right_tilt;
@@ -65,7 +70,7 @@ another with the same kwargs, and give vector envs factories (`gym.make_vec`, `S
 ## Arguments
 | kwarg | default | meaning |
 |---|---|---|
-| `task` | "fixation" | "fixation" or "none" |
+| `task` | "fixation" | a registered task: "fixation", "pursuit" or "none" |
 | `control` | "saccade" | "saccade" (a step is a settled saccade) or "frame" (a 60 Hz tick) |
 | `obs_mode` | "features" | "features", "pixels" or "both" |
 | `action_mode` | "relative" | "relative" or "absolute" |
@@ -104,6 +109,7 @@ The `-vN` of every id is the twin version (`dijit_gym.TWIN_VERSION`).
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 
 import gymnasium as gym
@@ -133,8 +139,8 @@ from dijit_gym.head import (
     check_image_size,
     simulation_access,
 )
-from dijit_gym.tasks import TASKS, FixationTask, Task
-from dijit_gym.tasks.base import NoTask
+from dijit_gym.tasks import Task, TaskSpec, get_task, task_names
+from dijit_gym.tasks.base import ALL_ENV_KWARGS, EnvSettings
 
 CONTROLS = ("saccade", "frame")
 CORRECTIVE = ("if_needed", "always", "never")
@@ -178,10 +184,21 @@ class DijitEnv(gym.Env):
         head_kwargs: dict | None = None,
         optics: OpticalSettings | dict | None = None,
         render_mode: str | None = None,
+        **task_kwargs,
     ):
         # Every argument is checked before the head is built (that takes a while); the build itself
         # is checked by the backend as it builds the head.
-        check_choice("task", task, TASKS)
+        check_choice("task", task, task_names())
+        spec = get_task(task)
+        given = {
+            "neck": neck,
+            "corrective": corrective,
+            "corrective_threshold_deg": corrective_threshold_deg,
+            "lost_target_error_deg": lost_target_error_deg,
+            "target_wait_s": target_wait_s,
+            "start_home_prob": start_home_prob,
+        }
+        _check_task_kwargs(spec, task_kwargs, given)
         check_choice("control", control, CONTROLS)
         check_choice("obs_mode", obs_mode, obs_lib.OBS_MODES)
         check_choice("action_mode", action_mode, ACTION_MODES)
@@ -208,8 +225,7 @@ class DijitEnv(gym.Env):
                 raise ValueError("give either build or build_seed, not both")
             build = build_seed
         self.task, self.control, self.obs_mode, self.corrective = task, control, obs_mode, corrective
-        self.task_model: Task = _make_task(
-            task,
+        settings = EnvSettings(
             control=control,
             neck=neck,
             corrective=corrective,
@@ -218,6 +234,7 @@ class DijitEnv(gym.Env):
             targets=self.targets,
             target_wait_s=self.target_wait_s,
         )
+        self.task_model: Task = _make_task(spec, settings, task_kwargs)
         self.render_mode = render_mode
         self._closed = False
         self._started = False  # the first reset() reseeds the head's noise
@@ -248,11 +265,16 @@ class DijitEnv(gym.Env):
     # ---- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._check_open()
-        options = check_reset_options(options)
+        options = check_reset_options(options, self.task_model.check_target_option)
         if options.get("target") is not None and simulation_access(self.head) is None:
             raise ValueError("reset option 'target' needs the simulation; on the real head the experimenter places it")
         if options.get("target") is not None and not self.task_model.takes_target_option:
-            raise ValueError("reset option 'target' is for task='fixation'")
+            raise ValueError(f"reset option 'target' is not for task={self.task!r}")
+        starts = self.task_model.starts
+        if options.get("start") is not None and options["start"] not in starts:
+            raise ValueError(
+                f"reset option 'start' for task={self.task!r} must be one of {starts}, got {options['start']!r}"
+            )
         super().reset(seed=seed)
         self._needs_reset = "the last reset() failed; call reset() again before step()"
         fresh = seed is not None or not self._started
@@ -260,13 +282,15 @@ class DijitEnv(gym.Env):
             self.head.reset(seed=int(self.np_random.integers(2**31)))
         self._started = True
         start = options.get("start")
+        if start is None and starts == ("home",):
+            start = "home"
         if start is None:
             start = "home" if fresh or self.np_random.random() < self.start_home_prob else "previous"
         if start == "home":
             self.head.home()
         self._episode_step = 0
         start, pixels, task_info = self.task_model.reset(self.head, self.np_random, options.get("target"), start)
-        obs = self._observe(pixels)
+        obs = self._observe(pixels, reset=True)
         info = {"start": start, **task_info}
         self._needs_reset = None
         return obs, info
@@ -330,7 +354,7 @@ class DijitEnv(gym.Env):
         if self._closed:
             raise EnvClosedError("this DijitEnv was closed; make a new one to go on")
 
-    def _observe(self, pixels: dict) -> dict:
+    def _observe(self, pixels: dict, reset: bool = False) -> dict:
         images = None
         if self.obs_mode in ("pixels", "both"):
             if hasattr(self.head, "capture_resized"):
@@ -339,7 +363,7 @@ class DijitEnv(gym.Env):
                 images = obs_lib.resize_images(self.head.capture(), self.obs_image_size)
         obs = obs_lib.build(self.obs_mode, self.head, pixels, images)
         obs.update(self.task_model.observation_extras(self.head))
-        return obs
+        return self.task_model.visual_observation(obs, reset)
 
     def _ground_truth(self) -> dict:
         access = simulation_access(self.head)
@@ -356,11 +380,28 @@ class DijitEnv(gym.Env):
         return self.action_mapping.to_motor_values(motors, current), optics, clipped_m or clipped_o
 
 
-def _make_task(name: str, **kwargs) -> Task:
-    return FixationTask(**kwargs) if name == "fixation" else NoTask()
+def _make_task(spec: TaskSpec, settings: EnvSettings, task_kwargs: dict) -> Task:
+    return spec.task.from_env(settings, **{**spec.kwargs, **task_kwargs})
+
+
+def _check_task_kwargs(spec: TaskSpec, task_kwargs: dict, env_values: dict) -> None:
+    """TypeError for a kwarg neither DijitEnv nor the task takes; ValueError for a task-level
+    DijitEnv kwarg the task does not read, given a value other than its default."""
+    unknown = sorted(set(task_kwargs) - set(spec.kwargs))
+    if unknown:
+        own = f"its own: {', '.join(spec.kwargs)}" if spec.kwargs else "none of its own"
+        raise TypeError(f"DijitEnv got unexpected keyword arguments {unknown}; task {spec.name!r} takes {own}")
+    for name in ALL_ENV_KWARGS:
+        if name not in spec.task.env_kwargs and env_values[name] != _DEFAULTS[name]:
+            raise ValueError(
+                f"{name} is not a kwarg of task {spec.name!r} (it takes {', '.join(spec.task.env_kwargs) or 'none of them'})"
+            )
 
 
 def _open_head(backend_impl, build, image_size, port, hardware_kwargs, head_kwargs) -> Head:
     return backend_impl.open(
         build=build, image_size=image_size, port=port, hardware_kwargs=hardware_kwargs, head_kwargs=head_kwargs
     )
+
+
+_DEFAULTS = {name: p.default for name, p in inspect.signature(DijitEnv.__init__).parameters.items()}
