@@ -1,7 +1,9 @@
 """`dijit train`: train a PPO fixation agent (features or pixels) and, optionally, score it.
 
 Registered as a `dijit_gym.commands` entry point (pyproject.toml). Trains in the simulator only (hardware backends are
-refused by `AgentConfig`); the torch device and the run folder are checked before anything is made.
+refused by `AgentConfig`); the torch device and the run folder are checked before anything is made. `--engine rllib`
+trains with Ray RLlib (agents/rllib_train.py) on this machine or, with --address, on a Ray cluster; its options are
+checked before Ray starts.
 """
 
 from __future__ import annotations
@@ -35,14 +37,64 @@ def _build(text: str):
         raise argparse.ArgumentTypeError(f"a build is an integer seed or 'nominal', got {text!r}") from None
 
 
+def _count(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}")
+        return value
+
+    return parse
+
+
+def _amount(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
+    return value
+
+
+# --engine rllib options: AgentConfig.rllib fields (agents/config.py RLlibParams) and where Ray runs.
+RLLIB_OPTIONS = (
+    "num_env_runners",
+    "envs_per_runner",
+    "num_cpus_per_env_runner",
+    "num_learners",
+    "num_gpus_per_learner",
+)
+RAY_OPTIONS = ("address", "ray_dashboard")
+
+
+def _add_rllib_options(p) -> None:
+    g = p.add_argument_group("--engine rllib (Ray RLlib; docs/scaling.md)")
+    g.add_argument(
+        "--num-env-runners", type=_count(0), default=None, help="Ray actors sampling (0: the driver; default 1)"
+    )
+    g.add_argument("--envs-per-runner", type=_count(1), default=None, help="envs per runner (default: n_envs split)")
+    g.add_argument("--num-cpus-per-env-runner", type=_amount, default=None, metavar="X", help="default 1")
+    g.add_argument("--num-learners", type=_count(0), default=None, help="learner actors (0: the driver; default 0)")
+    g.add_argument("--num-gpus-per-learner", type=_amount, default=None, metavar="X", help="default 0 (CPU)")
+    g.add_argument("--address", default=None, help="join this Ray cluster (default: a Ray on 127.0.0.1 for the run)")
+    g.add_argument("--ray-dashboard", action="store_true", help="start Ray's dashboard on 127.0.0.1 (default off)")
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
-        help="train a PPO fixation agent (stable-baselines3)",
-        description="Train PPO on Dijit/Fixation-v0 and save model.zip, vecnormalize.pkl and config.json "
-        "in --out. Defaults: the preset of --agent (agents/presets.py, docs/agents.md).",
+        help="train a PPO fixation agent (stable-baselines3, or Ray RLlib with --engine rllib)",
+        description="Train PPO on the fixation env and save model.zip, vecnormalize.pkl and config.json "
+        "(--engine rllib: policy.pt and config.json) in --out. Defaults: the preset of --agent "
+        "(agents/presets.py, docs/agents.md).",
     )
     p.add_argument("--agent", choices=("features", "pixels"), default=None, help="default: features")
+    p.add_argument("--engine", choices=("sb3", "rllib"), default="sb3", help="stable-baselines3 (default) or Ray RLlib")
+    p.add_argument("--env", default=None, metavar="ID", help="a registered Dijit/* env id (default: the fixation env)")
     builds = p.add_mutually_exclusive_group()
     builds.add_argument(
         "--builds",
@@ -83,11 +135,12 @@ def register(subparsers) -> None:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
+    _add_rllib_options(p)
     p.set_defaults(func=run)
 
 
 def config_from_args(args):
-    from agents.config import read_config_file
+    from agents.config import read_config_file, rllib_config
     from agents.presets import preset
     from agents.train import config_with
 
@@ -108,10 +161,47 @@ def config_from_args(args):
         if key.count(".") > 1 or ("." in key and not key.startswith("ppo.")):
             raise ValueError(f"--set {key}: use a top-level field or ppo.FIELD")
         changes[key] = value
+    if args.env is not None:
+        changes["env_id"] = check_env_id(args.env)
+    rllib = {name: getattr(args, name) for name in RLLIB_OPTIONS}
+    if args.engine == "rllib":
+        _check_rllib_changes(changes)
+    else:
+        given = [n for n in RLLIB_OPTIONS if getattr(args, n) is not None] + [
+            n for n in RAY_OPTIONS if getattr(args, n)
+        ]
+        if given:
+            raise ValueError(f"--{given[0].replace('_', '-')} is an --engine rllib option")
     try:
-        return config_with(config, **changes)
+        config = config_with(config, **changes)
+        return rllib_config(config, **rllib) if args.engine == "rllib" else config
     except TypeError as exc:
         raise ValueError(f"bad --set: {exc}") from None
+
+
+def _check_rllib_changes(changes: dict) -> None:
+    """The SB3-only settings have no meaning under --engine rllib: refused rather than dropped."""
+    from agents.config import RLLIB_FIXED_FIELDS
+
+    sb3_only = {"n_envs": "--envs-per-runner", "vec_env": "--num-env-runners", "device": "--num-gpus-per-learner"}
+    for key, instead in sb3_only.items():
+        if key in changes:
+            raise ValueError(f"--engine rllib has no {key} (an SB3 setting): use {instead}")
+    for key in RLLIB_FIXED_FIELDS:
+        if key in changes:
+            raise ValueError(f"--engine rllib has no {key} (an SB3 setting); drop it")
+
+
+def check_env_id(env_id: str) -> str:
+    """`env_id` if gymnasium has it registered under Dijit/; ValueError listing those that are."""
+    import gymnasium as gym
+
+    import dijit_gym  # noqa: F401  (registers the ids)
+
+    known = sorted(name for name in gym.envs.registry if name.startswith("Dijit/"))
+    if env_id not in known:
+        raise ValueError(f"unknown env {env_id!r}; choose one of {', '.join(known)}")
+    return env_id
 
 
 def run(args) -> int:
@@ -121,22 +211,28 @@ def run(args) -> int:
 
     config = config_from_args(args)
     label = "single" if len(config.build_seeds) == 1 else "distribution"
-    out = args.out or os.path.join("runs", f"{config.agent}_{label}")
+    engine = "_rllib" if config.engine == "rllib" else ""
+    out = args.out or os.path.join("runs", f"{config.agent}_{label}{engine}")
     check_torch_device(config.device)
     check_run_folder(out, args.overwrite)
+    if config.engine == "rllib":
+        from agents.ray_session import check_local_resources
+
+        if args.address is None:
+            check_local_resources(config.rllib)
     partial = staging_folder(out)
     print(
         f"training a {config.agent} agent for {config.total_timesteps} steps on builds "
         f"{list(config.build_seeds)} into {partial}, renamed to {out} when done "
         f"(tensorboard --logdir {partial}/tb)"
     )
-    summary = train(
-        config,
-        out,
-        overwrite=args.overwrite,
-        progress_bar=not args.no_progress,
-        tensorboard=not args.no_tensorboard,
-    )
+    common = {"overwrite": args.overwrite, "progress_bar": not args.no_progress, "tensorboard": not args.no_tensorboard}
+    if config.engine == "rllib":
+        from agents.rllib_train import train_rllib
+
+        summary = train_rllib(config, out, address=args.address, dashboard=args.ray_dashboard, **common)
+    else:
+        summary = train(config, out, **common)
     print(json.dumps({k: v for k, v in summary.items() if k != "builds"}, indent=2))
     if args.compare_builds:
         from agents.compare import compare, markdown

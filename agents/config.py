@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import types
 import typing
@@ -21,6 +22,7 @@ from agents.io import atomic_write_text
 FORMAT = "dijit-gym/ppo-agent"
 FORMAT_VERSION = 1
 AGENT_KINDS = ("features", "pixels")
+ENGINES = ("sb3", "rllib")  # stable-baselines3 on one machine; Ray RLlib on one or many (agents/rllib_train.py)
 VEC_ENVS = ("dummy", "subproc")
 LR_SCHEDULES = ("constant", "linear", "cosine")
 ACTIVATIONS = ("tanh", "relu", "elu")
@@ -80,6 +82,42 @@ class PPOParams:
 
 
 @dataclasses.dataclass
+class RLlibParams:
+    """Where a Ray RLlib run (engine "rllib") samples and learns; PPO's settings stay in `PPOParams`.
+
+    `num_env_runners` Ray actors each step `envs_per_runner` envs (0 runners: the driver steps
+    them); `num_learners` learner actors update the policy (0: the driver does).
+    """
+
+    num_env_runners: int = 1
+    envs_per_runner: int = 16
+    num_cpus_per_env_runner: float = 1.0
+    num_learners: int = 0
+    num_gpus_per_learner: float = 0.0
+
+    def __post_init__(self):
+        check_field_types(self)
+        if self.num_env_runners < 0 or self.num_learners < 0:
+            raise ValueError(
+                f"num_env_runners and num_learners must be >= 0, got {self.num_env_runners} and {self.num_learners}"
+            )
+        if self.envs_per_runner < 1:
+            raise ValueError(f"envs_per_runner must be >= 1, got {self.envs_per_runner}")
+        if not self.num_cpus_per_env_runner > 0 or self.num_gpus_per_learner < 0:
+            raise ValueError("num_cpus_per_env_runner must be > 0 and num_gpus_per_learner >= 0")
+
+    @property
+    def n_envs(self) -> int:
+        """Envs in all: the driver's when there are no runners, else every runner's."""
+        return max(1, self.num_env_runners) * self.envs_per_runner
+
+
+# AgentConfig fields the rllib engine has no use for (SB3's VecNormalize, vector envs, EvalCallback),
+# with the values an rllib config must hold, so that none is silently ignored.
+RLLIB_FIXED_FIELDS = {"norm_obs": False, "norm_reward": False, "vec_env": "dummy", "eval_freq": 0}
+
+
+@dataclasses.dataclass
 class AgentConfig:
     """One training run: the agent kind, its env, its builds, PPO's settings, the budget.
 
@@ -88,6 +126,8 @@ class AgentConfig:
     """
 
     agent: str = "features"
+    engine: str = "sb3"
+    env_id: str | None = None  # a registered Dijit/* id; None: the fixation env (agents.envs.ENV_ID)
     total_timesteps: int = 300_000
     n_envs: int = 16
     vec_env: str = "dummy"  # in-process; "subproc" runs each env in its own process
@@ -111,12 +151,20 @@ class AgentConfig:
     checkpoint_freq: int = 100_000  # timesteps between checkpoints, 0: none
     torch_threads: int = 1  # 2 threads collapse when the other core is busy (docs/agents.md)
     device: str = "auto"  # "cpu" for the features agent (an MLP is faster there), "auto" for pixels
+    rllib: RLlibParams = dataclasses.field(default_factory=RLlibParams)  # engine "rllib" only
 
     def __post_init__(self):
         if isinstance(self.ppo, dict):
             self.ppo = PPOParams(**self.ppo)
+        if isinstance(self.rllib, dict):
+            self.rllib = RLlibParams(**self.rllib)
         check_field_types(self)
         _check_choice("agent", self.agent, AGENT_KINDS)
+        _check_choice("engine", self.engine, ENGINES)
+        if self.env_id is not None and not self.env_id.startswith("Dijit/"):
+            raise ValueError(f"env_id must be a registered Dijit/* env id, got {self.env_id!r}")
+        if self.engine == "rllib":
+            self._check_rllib()
         _check_choice("vec_env", self.vec_env, VEC_ENVS)
         self.build_seeds = tuple(self.build_seeds)
         self.image_size = tuple(int(x) for x in self.image_size)
@@ -140,6 +188,25 @@ class AgentConfig:
             raise ValueError(f"wide_amplitude_prob must be in [0, 1], got {self.wide_amplitude_prob!r}")
         if self.clip_obs <= 0:
             raise ValueError("clip_obs must be positive")
+
+    def _check_rllib(self) -> None:
+        for name, value in RLLIB_FIXED_FIELDS.items():
+            if getattr(self, name) != value:
+                raise ValueError(
+                    f"the rllib engine has no {name} (an SB3 setting): it needs {name}={json.dumps(value)}, "
+                    f"got {json.dumps(getattr(self, name))}"
+                )
+        want_device = "cuda" if self.rllib.num_gpus_per_learner > 0 else "cpu"
+        if self.device != want_device:
+            raise ValueError(
+                f"the rllib engine places its learners by num_gpus_per_learner ({self.rllib.num_gpus_per_learner:g}): "
+                f"it needs device={want_device!r}, got {self.device!r}"
+            )
+        if self.n_envs != self.rllib.n_envs:
+            raise ValueError(
+                f"n_envs={self.n_envs}, but {self.rllib.num_env_runners} env runner(s) x "
+                f"{self.rllib.envs_per_runner} envs make {self.rllib.n_envs}: set envs_per_runner instead"
+            )
 
     @property
     def obs_mode(self) -> str:
@@ -167,6 +234,21 @@ class AgentConfig:
             raise ValueError(f"unknown agent config keys {unknown}")
         data["build_seeds"] = tuple(data.get("build_seeds", (0,)))
         return cls(**data)
+
+
+def rllib_config(config: AgentConfig, **rllib) -> AgentConfig:
+    """`config` for the rllib engine: `rllib` fields changed (None: kept), the SB3-only fields
+    fixed (RLLIB_FIXED_FIELDS), and n_envs split over the env runners unless envs_per_runner is
+    given; the device follows num_gpus_per_learner."""
+    rllib = {k: v for k, v in rllib.items() if v is not None}
+    params = dataclasses.replace(config.rllib, **rllib)
+    if "envs_per_runner" not in rllib and config.engine != "rllib":
+        per_runner = math.ceil(config.n_envs / max(1, params.num_env_runners))
+        params = dataclasses.replace(params, envs_per_runner=per_runner)
+    device = "cuda" if params.num_gpus_per_learner > 0 else "cpu"
+    return dataclasses.replace(
+        config, engine="rllib", rllib=params, n_envs=params.n_envs, device=device, **RLLIB_FIXED_FIELDS
+    )
 
 
 def save_config(config: AgentConfig, path: str | os.PathLike, summary: dict | None = None) -> Path:

@@ -34,7 +34,9 @@ def make_env(
     import dijit_gym  # noqa: F401  (registers the ids)
 
     kwargs = {**config.env_kwargs, **(env_kwargs or {})}
-    env = gym.make(ENV_ID, obs_mode=config.obs_mode, image_size=config.image_size, **build_kwargs(build), **kwargs)
+    env = gym.make(
+        config.env_id or ENV_ID, obs_mode=config.obs_mode, image_size=config.image_size, **build_kwargs(build), **kwargs
+    )
     env = Monitor(env, monitor_path, info_keywords=MONITOR_INFO_KEYS)
     if training and config.wide_amplitude_prob > 0:
         env = WideAmplitudes(env, config.wide_amplitude_prob)

@@ -41,6 +41,8 @@ def resolve_agent_paths(path: str | os.PathLike) -> dict[str, Path]:
     files = {"model": model, "config": folder / CONFIG_NAME, "vecnormalize": folder / VECNORM_NAME}
     for what, p in files.items():
         if what != "vecnormalize" and not p.is_file():
+            if what == "model" and (folder / "policy.pt").is_file():
+                raise AgentFileError(f"{folder} holds an rllib agent (policy.pt): load it with --policy rllib:PATH")
             raise AgentFileError(
                 f"{p} is missing: a trained agent is a folder with {MODEL_NAME} and {CONFIG_NAME} "
                 f"(format {FORMAT} v{FORMAT_VERSION}) written by `dijit train`"
@@ -48,6 +50,15 @@ def resolve_agent_paths(path: str | os.PathLike) -> dict[str, Path]:
     if not zipfile.is_zipfile(model):
         raise AgentFileError(f"{model} is not a stable-baselines3 model (expected the zip `PPO.save` writes)")
     return files
+
+
+def agent_view(config: AgentConfig, observation: dict) -> dict:
+    """What the agent sees of the env's raw observation (one or a batch): its scaled features, or
+    its eye images and motors."""
+    obs = {k: np.asarray(v) for k, v in observation.items()}
+    if config.agent == "features":
+        return scale_features(obs, config.image_size)
+    return {k: obs[k] for k in ("left", "right", "motors")}
 
 
 class TrainedAgentPolicy:
@@ -68,11 +79,7 @@ class TrainedAgentPolicy:
         return self.config.obs_mode
 
     def preprocess(self, observation: dict) -> dict:
-        obs = {k: np.asarray(v) for k, v in observation.items()}
-        if self.config.agent == "features":
-            obs = scale_features(obs, self.config.image_size)
-        else:
-            obs = {k: obs[k] for k in ("left", "right", "motors")}
+        obs = agent_view(self.config, observation)
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs)
         return obs
@@ -89,12 +96,11 @@ def load_policy(path: str | os.PathLike, env=None, *, device: str = "cpu") -> Tr
         config, summary = read_config_file(files["config"])
     except ValueError as exc:
         raise AgentFileError(str(exc)) from None
-    status = summary.get("status")
-    if status != "done":
+    if config.engine != "sb3":
         raise AgentFileError(
-            f"{files['config']} says the run's status is {status!r}, not 'done': its training did not finish, "
-            "so its model.zip is not that run's agent; train it again (`dijit train --overwrite`)"
+            f"{files['config']} is a {config.engine} agent's: load it with --policy {config.engine}:PATH"
         )
+    check_run_done(files["config"], summary)
     if env is not None:
         check_twin_version(files["config"], summary, env)
         check_env_matches(config, env)
@@ -133,6 +139,16 @@ def load_policy(path: str | os.PathLike, env=None, *, device: str = "cpu") -> Tr
             f"agent, which observes {sorted(expected_keys)}"
         )
     return TrainedAgentPolicy(model, config, normalizer, summary)
+
+
+def check_run_done(config_path: Path, summary: dict) -> None:
+    """AgentFileError unless the run's config.json says its training finished."""
+    status = summary.get("status")
+    if status != "done":
+        raise AgentFileError(
+            f"{config_path} says the run's status is {status!r}, not 'done': its training did not finish, "
+            "so its model is not that run's agent; train it again (`dijit train --overwrite`)"
+        )
 
 
 def ppo_policy(env, path: str | None, **_) -> TrainedAgentPolicy:

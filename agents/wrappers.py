@@ -21,7 +21,8 @@ FEATURE_KEYS = ("target_offset", "target_visible", "motors", "imu")
 FEATURE_NORM_KEYS = ("target_offset", "motors", "imu")  # target_visible is a flag: left as it is
 
 
-def _motor_scale() -> tuple[np.ndarray, np.ndarray]:
+def motor_scale() -> tuple[np.ndarray, np.ndarray]:
+    """Each motor's range centre and half-width, degrees (dijit_gym.head.MOTOR_LO, MOTOR_HI)."""
     centre = (MOTOR_LO + MOTOR_HI).astype(np.float32) / 2
     half = (MOTOR_HI - MOTOR_LO).astype(np.float32) / 2
     return centre, half
@@ -37,7 +38,7 @@ def scale_features(obs: dict, image_size: tuple[int, int]) -> dict:
     k = CameraIntrinsics.from_sensor(*image_size)
     centre = np.array(k.center, dtype=np.float32)
     focal = np.array([k.fx, k.fy], dtype=np.float32)
-    m_centre, m_half = _motor_scale()
+    m_centre, m_half = motor_scale()
     return {
         "target_offset": ((np.asarray(obs["target_px"], np.float32) - centre) / focal / HALF_FOV_TAN).astype(
             np.float32

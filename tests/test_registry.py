@@ -24,7 +24,7 @@ def test_every_registered_name_resolves(group):
 
 
 def test_the_project_registers_its_policies_commands_and_backends():
-    assert policy_names() == ("homography", "naive", "random", "ppo:PATH")
+    assert policy_names() == ("homography", "naive", "random", "ppo:PATH", "rllib:PATH")
     assert backends.backend_names() == ("hardware", "mujoco")
     commands = set(registry.names(registry.COMMANDS))
     assert commands == {"bench", "calibrate", "demo", "emulator", "evaluate", "render", "train"}

@@ -102,7 +102,7 @@ def register(subparsers) -> None:
         "--policy",
         default="homography",
         metavar="|".join(policy_names()),
-        help="homography (calibrates the build first if needed), naive, random, or ppo:PATH",
+        help="homography (calibrates the build first if needed), naive, random, ppo:PATH or rllib:PATH (agents)",
     )
     add_build_arguments(p)
     add_backend_arguments(p)
