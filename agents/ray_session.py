@@ -101,7 +101,7 @@ def ray_session(address: str | None = None, *, dashboard: bool = False, num_cpus
         here = node_address()
         if address is None and here != LOOPBACK:
             raise RuntimeError(
-                f"Ray started on {here}, not {LOOPBACK} (Ray was imported before {LOCAL_ONLY_ENV}=0 was set): "
+                f"Ray started on {here}, not {LOOPBACK} ({LOCAL_ONLY_ENV} must be 0 when Ray is first imported): "
                 "stopped it rather than listen on the network"
             )
         yield here
