@@ -56,7 +56,7 @@ def compare(
     progress: bool = False,
 ) -> list[dict]:
     """Every agent and baseline on every build (repeatability skipped); rows of mean errors."""
-    from agents.config import read_config_file
+    from agents.config import POLICY_PREFIX, read_config_file
     from dijit_gym.evaluation.evaluate import evaluate
     from dijit_gym.evaluation.protocol import ProtocolConfig
 
@@ -73,7 +73,7 @@ def compare(
                 rows.append(_row(name, build, report, None))
             for agent_dir in agent_dirs:
                 config, summary = configs[str(agent_dir)]
-                label = f"ppo:{agent_dir}"
+                label = f"{POLICY_PREFIX[config.engine]}:{agent_dir}"
                 report, _ = evaluate(
                     label,
                     build=build,

@@ -23,6 +23,7 @@ FORMAT = "dijit-gym/ppo-agent"
 FORMAT_VERSION = 1
 AGENT_KINDS = ("features", "pixels")
 ENGINES = ("sb3", "rllib")  # stable-baselines3 on one machine; Ray RLlib on one or many (agents/rllib_train.py)
+POLICY_PREFIX = {"sb3": "ppo", "rllib": "rllib"}  # each engine's agents in `dijit evaluate --policy PREFIX:PATH`
 VEC_ENVS = ("dummy", "subproc")
 LR_SCHEDULES = ("constant", "linear", "cosine")
 ACTIVATIONS = ("tanh", "relu", "elu")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.config import FORMAT, FORMAT_VERSION, AgentConfig, read_config_file
+from agents.config import FORMAT, FORMAT_VERSION, POLICY_PREFIX, AgentConfig, read_config_file
 from agents.train import CONFIG_NAME, MODEL_NAME, VECNORM_NAME
 from agents.wrappers import scale_features
 
@@ -98,7 +98,7 @@ def load_policy(path: str | os.PathLike, env=None, *, device: str = "cpu") -> Tr
         raise AgentFileError(str(exc)) from None
     if config.engine != "sb3":
         raise AgentFileError(
-            f"{files['config']} is a {config.engine} agent's: load it with --policy {config.engine}:PATH"
+            f"{files['config']} is a {config.engine} agent's: load it with --policy {POLICY_PREFIX[config.engine]}:PATH"
         )
     check_run_done(files["config"], summary)
     if env is not None:

@@ -114,6 +114,7 @@ def _saved_agent(folder, agent="features", status="done"):
     from agents.envs import make_env
     from agents.nets import ActorCritic
     from agents.rllib_train import POLICY_NAME, policy_file_bytes
+    from agents.train import build_ids
 
     config = rllib_config(tiny(preset(agent)), num_env_runners=1)
     env = make_env(config, 0, training=True)
@@ -126,7 +127,8 @@ def _saved_agent(folder, agent="features", status="done"):
     env.close()
     folder.mkdir(parents=True, exist_ok=True)
     (folder / POLICY_NAME).write_bytes(policy_file_bytes(agent, shapes, 4, net.state_dict()))
-    save_config(config, folder / "config.json", summary={"status": status, "engine": "rllib"})
+    summary = {"status": status, "engine": "rllib", "build_ids": build_ids(config.build_seeds)}
+    save_config(config, folder / "config.json", summary=summary)
     return net, config
 
 
@@ -178,3 +180,12 @@ def test_a_pixels_agent_is_refused_on_a_features_env(tmp_path):
     with pytest.raises(AgentFileError, match="obs_mode 'pixels'"):
         load_rllib_policy(tmp_path / "run", env)
     env.close()
+
+
+def test_the_comparison_table_takes_an_rllib_agent_unchanged(tmp_path):
+    from agents.compare import compare, markdown
+
+    _saved_agent(tmp_path / "run")
+    rows = compare([tmp_path / "run"], [0], tmp_path / "cmp", baselines=(), trials=(3, 2))
+    assert [r["policy"] for r in rows] == [f"rllib:{tmp_path / 'run'}"] and rows[0]["seen_in_training"] is True
+    assert rows[0]["left_primary_deg"] > 0 and f"rllib:{tmp_path / 'run'}" in markdown(rows)
