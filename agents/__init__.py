@@ -2,6 +2,8 @@
 
 - `train(config, out_dir)`: SB3's PPO on `Dijit/Fixation-v0` (agents/train.py); `dijit train`.
 - `load_policy(path, env)`: a trained agent as a `predict()` policy for the evaluation harness.
+- `dijit train --engine rllib`: the same agents trained with Ray RLlib (agents/rllib_train.py, the
+  `scale` extra), loaded by `agents.rllib_policy.load_rllib_policy` (`--policy rllib:PATH`).
 - `AgentConfig`, `PPOParams`, `preset(agent)`: what a run is, saved as config.json beside the model.
 
 torch and stable-baselines3 (the `rl` extra) are imported only when a model is built or loaded.
