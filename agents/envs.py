@@ -35,7 +35,7 @@ def make_env(
     import dijit_gym  # noqa: F401  (registers the ids)
 
     kwargs = {**config.env_kwargs, **(env_kwargs or {})}
-    env_id = ENV_ID if config.task == "fixation" else task_env_id(config.task)
+    env_id = config.env_id or (ENV_ID if config.task == "fixation" else task_env_id(config.task))
     env = gym.make(env_id, obs_mode=config.obs_mode, image_size=config.image_size, **build_kwargs(build), **kwargs)
     env = Monitor(env, monitor_path, info_keywords=MONITOR_INFO_KEYS)
     if training and config.wide_amplitude_prob > 0:

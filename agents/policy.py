@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.config import FORMAT, FORMAT_VERSION, AgentConfig, read_config_file
+from agents.config import FORMAT, FORMAT_VERSION, POLICY_PREFIX, AgentConfig, read_config_file
 from agents.train import CONFIG_NAME, MODEL_NAME, VECNORM_NAME
 from agents.wrappers import HistoryStack, scale_features
 
@@ -41,6 +41,8 @@ def resolve_agent_paths(path: str | os.PathLike) -> dict[str, Path]:
     files = {"model": model, "config": folder / CONFIG_NAME, "vecnormalize": folder / VECNORM_NAME}
     for what, p in files.items():
         if what != "vecnormalize" and not p.is_file():
+            if what == "model" and (folder / "policy.pt").is_file():
+                raise AgentFileError(f"{folder} holds an rllib agent (policy.pt): load it with --policy rllib:PATH")
             raise AgentFileError(
                 f"{p} is missing: a trained agent is a folder with {MODEL_NAME} and {CONFIG_NAME} "
                 f"(format {FORMAT} v{FORMAT_VERSION}) written by `dijit train`"
@@ -48,6 +50,15 @@ def resolve_agent_paths(path: str | os.PathLike) -> dict[str, Path]:
     if not zipfile.is_zipfile(model):
         raise AgentFileError(f"{model} is not a stable-baselines3 model (expected the zip `PPO.save` writes)")
     return files
+
+
+def agent_view(config: AgentConfig, observation: dict) -> dict:
+    """What the agent sees of the env's raw observation (one or a batch): its scaled features, or
+    its eye images and motors."""
+    obs = {k: np.asarray(v) for k, v in observation.items()}
+    if config.agent == "features":
+        return scale_features(obs, config.image_size)
+    return {k: obs[k] for k in ("left", "right", "motors")}
 
 
 class TrainedAgentPolicy:
@@ -68,13 +79,9 @@ class TrainedAgentPolicy:
         return self.config.obs_mode
 
     def preprocess(self, observation: dict, episode_start=None) -> dict:
-        obs = {k: np.asarray(v) for k, v in observation.items()}
-        if self.config.agent == "features":
-            obs = scale_features(obs, self.config.image_size)
-            if self.config.history > 1:
-                obs = self._stacked(obs, episode_start)
-        else:
-            obs = {k: obs[k] for k in ("left", "right", "motors")}
+        obs = agent_view(self.config, observation)
+        if self.config.agent == "features" and self.config.history > 1:
+            obs = self._stacked(obs, episode_start)
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs)
         return obs
@@ -106,12 +113,11 @@ def load_policy(path: str | os.PathLike, env=None, *, device: str = "cpu") -> Tr
         config, summary = read_config_file(files["config"])
     except ValueError as exc:
         raise AgentFileError(str(exc)) from None
-    status = summary.get("status")
-    if status != "done":
+    if config.engine != "sb3":
         raise AgentFileError(
-            f"{files['config']} says the run's status is {status!r}, not 'done': its training did not finish, "
-            "so its model.zip is not that run's agent; train it again (`dijit train --overwrite`)"
+            f"{files['config']} is a {config.engine} agent's: load it with --policy {POLICY_PREFIX[config.engine]}:PATH"
         )
+    check_run_done(files["config"], summary)
     if env is not None:
         check_twin_version(files["config"], summary, env)
         check_env_matches(config, env)
@@ -150,6 +156,16 @@ def load_policy(path: str | os.PathLike, env=None, *, device: str = "cpu") -> Tr
             f"agent, which observes {sorted(expected_keys)}"
         )
     return TrainedAgentPolicy(model, config, normalizer, summary)
+
+
+def check_run_done(config_path: Path, summary: dict) -> None:
+    """AgentFileError unless the run's config.json says its training finished."""
+    status = summary.get("status")
+    if status != "done":
+        raise AgentFileError(
+            f"{config_path} says the run's status is {status!r}, not 'done': its training did not finish, "
+            "so its model is not that run's agent; train it again (`dijit train --overwrite`)"
+        )
 
 
 def ppo_policy(env, path: str | None, **_) -> TrainedAgentPolicy:

@@ -126,7 +126,7 @@ def register(subparsers) -> None:
         default=BASELINE,
         metavar="|".join((BASELINE, *policy_names())),
         help="baseline (the task's own: homography for fixation, homography-pursuit for pursuit; the "
-        "homography ones calibrate the build first if needed), naive, random, or ppo:PATH",
+        "homography ones calibrate the build first if needed), naive, random, ppo:PATH or rllib:PATH (agents)",
     )
     add_build_arguments(p)
     add_backend_arguments(p)
