@@ -21,13 +21,16 @@ NECK_MOTORS = ("neck_pan", "neck_left", "neck_right")
 
 
 # The whole marker plate in view, as an experimenter places it: its half-diagonal (it may face
-# the eyes at a slant) at the target's depth, and never less than 6 % of the image width.
+# the eyes at a slant) at the target's depth, never less than 6 % of the image width and never
+# more than 30 % of its height: the whole plate down to ~0.45 m (the protocol's nearest depth);
+# nearer, where the eyes' vergence alone puts a centred target 10 deg out, part of it may be cut.
 PLATE_HALF_EXTENT = 0.75
 
 
 def _in_view_margin_px(k, depth_m: float) -> float:
     """How far inside the image border a target's centre must be for its whole plate to show."""
-    return max(0.06 * k.width, PLATE_HALF_EXTENT * TARGET.plate_m / depth_m * k.fx)
+    plate_px = PLATE_HALF_EXTENT * TARGET.plate_m / depth_m * k.fx
+    return max(0.06 * k.width, min(plate_px, 0.3 * k.height))
 
 
 class FixationTask(Task):
