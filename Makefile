@@ -12,7 +12,7 @@ $(VENV)/.installed: pyproject.toml setup.py dijit_gym/sim/_tick_loop.c
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "$(TORCH_SPEC)"
-	$(PY) -m pip install --quiet -e ".[rl,hardware,dev]"
+	$(PY) -m pip install --quiet -e ".[rl,hardware,identify,dev]"
 	touch $@
 
 install: $(VENV)/.installed

@@ -27,7 +27,7 @@ def test_the_project_registers_its_policies_commands_and_backends():
     assert policy_names() == ("homography", "naive", "random", "ppo:PATH")
     assert backends.backend_names() == ("hardware", "mujoco")
     commands = set(registry.names(registry.COMMANDS))
-    assert commands == {"bench", "calibrate", "demo", "emulator", "evaluate", "render", "train"}
+    assert commands == {"bench", "calibrate", "demo", "emulator", "evaluate", "identify", "render", "train"}
 
 
 def test_each_command_entry_point_adds_the_subcommand_it_is_named_after():

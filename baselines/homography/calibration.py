@@ -34,6 +34,7 @@ import numpy as np
 
 from baselines.homography import defaults
 from baselines.homography.calibration_file import Calibration, CameraCalibration, software_version, utc_now
+from dijit_gym.calibration_sweep import BoardPose, CameraView, SweepObservations, SweepView
 from dijit_gym.head import CAMERAS, MOTOR_HI, MOTOR_HOME, MOTOR_LO, PAN_TILT, Head, check_camera, simulation_access
 from dijit_gym.markers import BOARD, BoardSpec, charuco_board
 
@@ -167,7 +168,7 @@ def _process_view(
         g, rms, why = fit_board_homography(ids, px, spec, min_corners=min_corners)
         if g is not None and rms > max_rms:
             g, why = None, f"fit residual {rms:.2f} px > {max_rms} px"
-        out[cam] = (g, rms, int(ids.size), why)
+        out[cam] = (g, rms, int(ids.size), why, ids, px)
     return out
 
 
@@ -227,7 +228,8 @@ def calibrate(
     (the board is already where it should be).
 
     image_dir: also keep every view's images there as PNG (`{camera}_p{pan}_t{tilt}.png`); the
-    calibration file itself keeps what the method needs (one homography per view), not images.
+    calibration file itself keeps what the method needs (one homography per view) and the raw
+    observations a build can be identified from (`dijit identify`), not images.
     Raises CalibrationError when a camera ends with fewer than four usable views (board not in view).
     """
     from tqdm.auto import tqdm
@@ -247,6 +249,7 @@ def calibrate(
     rms = {cam: np.full((n, m), np.nan) for cam in config.cameras}
     imu = {cam: np.full((n, m, 3), np.nan) for cam in config.cameras}
     why = {}
+    views = []  # per view in the order taken: (motor values, per camera IMU reading)
     command = MOTOR_HOME.copy()
     if scene is not None:
         scene.show_board(True)
@@ -268,6 +271,7 @@ def calibrate(
                 for e, cam in enumerate(CAMERAS):
                     if cam in config.cameras:
                         imu[cam][i, j] = state.imu_euler_deg[e]
+                views.append((command.copy(), state.imu_euler_deg.copy()))
                 images = head.capture()
                 fut = pool.submit(
                     _process_view,
@@ -280,14 +284,17 @@ def calibrate(
                 )
                 fut.add_done_callback(lambda _f: bar.update(1))
                 pending.append(((i, j), fut))
+            detected = []
             for (i, j), fut in pending:
-                for cam, (gk, r, nc, reason) in fut.result().items():
+                detected.append(fut.result())
+                for cam, (gk, r, nc, reason, _, _) in detected[-1].items():
                     n_corners[cam][i, j], rms[cam][i, j] = nc, r
                     if gk is not None:
                         g[cam][i, j] = gk
                     else:
                         why[(cam, i, j)] = reason
         head.home()
+        board_pose = _board_pose(scene)
     finally:
         pool.shutdown(wait=True)
         if scene is not None:
@@ -312,6 +319,17 @@ def calibrate(
                 "unless show_board=False; "
                 "on the real head fix the board about 0.7 m in front, or calibrate a smaller range)"
             )
+    observations = SweepObservations(
+        views=tuple(
+            SweepView(
+                motors,
+                {cam: CameraView(found[cam][4], found[cam][5], imu_deg[CAMERAS.index(cam)]) for cam in config.cameras},
+            )
+            for (motors, imu_deg), found in zip(views, detected)
+        ),
+        approach_deg=config.approach_deg,
+        board_pose=board_pose,
+    )
     cams = {
         cam: CameraCalibration(cam, pan_nodes, tilt_nodes, g[cam], n_corners[cam], rms[cam], imu[cam])
         for cam in config.cameras
@@ -334,4 +352,11 @@ def calibrate(
             "marker_m": board.marker_m,
             "dictionary": int(board.dictionary),
         },
+        observations=observations,
     )
+
+
+def _board_pose(scene) -> BoardPose | None:
+    """The board's pose where the head's simulation access tells it (ground truth), else None."""
+    pose = getattr(scene, "board_pose", None) if scene is not None else None
+    return None if pose is None else BoardPose(*pose)

@@ -13,7 +13,10 @@ twin version is not checked on a real head (a simulated calibration reaching one
 
 Per view the file keeps the board-to-image homography fitted to the detected ChArUco corners (from
 which any view-to-view homography H_k = G_s G_k^-1 follows), the number of corners, the fit's RMS
-residual and the IMU Euler angles the paper records; not the images themselves.
+residual and the IMU Euler angles the paper records; not the images themselves. Format version 2
+also keeps the raw observations (`dijit_gym.calibration_sweep.SweepObservations`: per view the
+motor values, per camera the detected corner ids and pixels and the IMU reading; the board pose
+where known), from which `dijit identify` fits the build. Version 1 files still load, without them.
 """
 
 from __future__ import annotations
@@ -29,9 +32,11 @@ from pathlib import Path
 import numpy as np
 
 from dijit_gym.atomic import atomic_write_text
+from dijit_gym.calibration_sweep import SweepObservations
 
 FORMAT_NAME = "dijit-gym/homography-calibration"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # what is written
+READABLE_VERSIONS = (1, 2)  # 1: without the raw observations
 
 
 class CalibrationFileError(ValueError):
@@ -87,6 +92,7 @@ class Calibration:
     duration_s: float = float("nan")
     board: dict = dataclasses.field(default_factory=dict)
     twin_version: int | None = None  # the twin's behaviour version it was taken on; None: a real head
+    observations: SweepObservations | None = None  # the raw observations; None in a version 1 file
 
     def __post_init__(self):
         object.__setattr__(self, "image_size", (int(self.image_size[0]), int(self.image_size[1])))
@@ -199,6 +205,7 @@ def calibration_to_dict(cal: Calibration) -> dict:
         "board": dict(cal.board),
         "twin_version": cal.twin_version,
         "cameras": {name: _camera_to_dict(c) for name, c in cal.cameras.items()},
+        "observations": None if cal.observations is None else cal.observations.to_dict(),
     }
 
 
@@ -217,6 +224,7 @@ def calibration_from_dict(d: dict) -> Calibration:
         # Files written before twin versions were recorded have no field: all were made by twin
         # version 0 (or on a real head, whose version is never checked).
         twin_version=d.get("twin_version", 0),
+        observations=None if d.get("observations") is None else SweepObservations.from_dict(d["observations"]),
     )
 
 
@@ -259,10 +267,10 @@ def load_calibration(
         raise CalibrationFileError(f"calibration file {path} cannot be read ({exc.strerror or exc})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
         raise CalibrationFileError(f"{path} is not a dijit-gym homography calibration file")
-    if doc.get("format_version") != FORMAT_VERSION:
+    if doc.get("format_version") not in READABLE_VERSIONS:
         raise CalibrationFileError(
             f"calibration file {path} has format version {doc.get('format_version')!r}; this version of "
-            f"dijit-gym reads version {FORMAT_VERSION}; recalibrate (`dijit calibrate`)"
+            f"dijit-gym reads versions {', '.join(map(str, READABLE_VERSIONS))}; recalibrate (`dijit calibrate`)"
         )
     payload = doc.get("calibration")
     if not isinstance(payload, dict) or doc.get("sha256") != _checksum(payload):

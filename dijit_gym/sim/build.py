@@ -294,26 +294,35 @@ def _plain(obj):
 
 
 def parse_build(text: str) -> str | int:
-    """A command-line build: 'nominal' or a non-negative integer seed."""
-    if text == "nominal":
-        return "nominal"
+    """A command-line build: 'nominal', a non-negative integer seed or a build file (.json)."""
+    if text == "nominal" or text.lower().endswith(".json"):
+        return text
     try:
         seed = int(text)
     except ValueError:
         seed = -1
     if seed < 0:
-        raise ValueError(f"--build must be 'nominal' or a non-negative integer seed, got {text!r}")
+        raise ValueError(
+            f"--build must be 'nominal', a non-negative integer seed or a build file (.json), got {text!r}"
+        )
     return seed
 
 
 def make_build(build: str | int | BuildParams | None) -> BuildParams:
-    """`"nominal"`, a build seed, or a BuildParams; None means build seed 0."""
+    """`"nominal"`, a build seed, a build file (`dijit identify` writes one) or a BuildParams; None
+    means build seed 0."""
     if isinstance(build, BuildParams):
         return build
+    from dijit_gym.sim.build_file import is_build_file, load_build
+
+    if is_build_file(build):
+        return load_build(build)
     if build is None:
         return BuildParams.from_seed(0)
     if isinstance(build, str):
         if build == "nominal":
             return BuildParams.nominal()
-        raise ValueError(f"build must be 'nominal', a non-negative integer seed or BuildParams, got {build!r}")
+        raise ValueError(
+            f"build must be 'nominal', a non-negative integer seed, a build file (.json) or BuildParams, got {build!r}"
+        )
     return BuildParams.from_seed(build)

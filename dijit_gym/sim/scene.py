@@ -11,6 +11,7 @@ import math
 import mujoco
 import numpy as np
 
+from dijit_gym.markers import BOARD
 from dijit_gym.sim.model import ModelIndex
 
 HIDDEN_POS = np.array([0.0, 0.0, -50.0])
@@ -80,6 +81,19 @@ class SimScene:
     @property
     def board_visible(self) -> bool:
         return self._board_visible
+
+    @property
+    def board_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ground truth: (R, origin) of the board's ChArUco object frame in the world (OpenCV's
+        object points, `markers.board_corners_local`: origin at the printed board's top-left
+        corner, x to its right, y down it, z into it; the plane's +z faces the head, its image's
+        top row along +y)."""
+        rot_body = np.zeros(9)
+        mujoco.mju_quat2Mat(rot_body, self._data.mocap_quat[self._index.board_mocap])
+        rot_body = rot_body.reshape(3, 3)
+        width, height = BOARD.size_m
+        origin = self._data.mocap_pos[self._index.board_mocap] + rot_body @ np.array([-width / 2, height / 2, 0.0])
+        return rot_body * np.array([1.0, -1.0, -1.0]), origin
 
     @property
     def target_position(self) -> np.ndarray:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from dijit_gym.camera_model import SENSOR_PIXELS, CameraIntrinsics, distort
+from dijit_gym.camera_model import CameraIntrinsics, distort
 from dijit_gym.head import (
     CAMERAS,
     MOTOR_HOME,
@@ -28,6 +28,7 @@ from dijit_gym.head import (
     validate_motor_values,
 )
 from dijit_gym.sim.build import BuildParams, make_build
+from dijit_gym.sim.eye_geometry import OPENCV_FROM_MUJOCO_CAM, eye_intrinsics
 from dijit_gym.sim.imu import ImuModel
 from dijit_gym.sim.lens import LensMaps
 from dijit_gym.sim.linkage import HeadLinkage, ServoPlay
@@ -42,8 +43,6 @@ RIGHT_EYE_DELAY_S = 0.033  # paper: "The right camera starts moving 33 ms after 
 RIGHT_EYE_MOTORS = np.array([MOTOR_INDEX[n] for n in ("right_pan", "right_tilt", "right_roll")])
 _RIGHT_EYE = np.isin(np.arange(N_MOTORS), RIGHT_EYE_MOTORS)  # commanded second
 _FIRST = ~_RIGHT_EYE  # the left eye and the neck
-# MuJoCo cameras look along -z with y up: R_opencv = R_mujoco @ diag(1, -1, -1), a sign per column.
-OPENCV_FROM_MUJOCO_CAM = np.array([1.0, -1.0, -1.0])
 TARGET_DETECTORS = ("projection", "aruco")
 # Below this width the thin-lens blur of anything beyond 0.25 m stays under about a pixel, so
 # "auto" skips the depth pass that defocus needs.
@@ -331,15 +330,7 @@ class SimHead(Head):
         return self._build_intrinsics(check_camera(camera), size)
 
     def _build_intrinsics(self, camera: str, size: tuple[int, int]) -> CameraIntrinsics:
-        width, height = size
-        dx, dy = self.build.eyes[camera].principal_offset_sensor_px
-        scale = width / SENSOR_PIXELS[0], height / SENSOR_PIXELS[1]
-        return CameraIntrinsics.from_sensor(
-            width,
-            height,
-            principal_offset_px=(dx * scale[0], dy * scale[1]),
-            distortion=self.build.eyes[camera].distortion,
-        )
+        return eye_intrinsics(self.build, camera, size)
 
     def camera_pose(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
         """(R, c): world-from-camera rotation in OpenCV convention and optical centre, world frame."""

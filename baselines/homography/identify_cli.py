@@ -1,0 +1,76 @@
+"""`dijit identify`: fit one unit's build to the raw observations its calibration file keeps.
+
+Reads a calibration file of format version 2 (`dijit calibrate` writes them), fits the build
+(`dijit_gym.identify`) and writes it as a build file that `--build FILE` / `build="FILE"` loads
+wherever a seed is accepted. Every input and the output path are checked before the fit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+NOT_FITTED = (
+    "servo deadband, play, repeatability and load effects (a one-sided static sweep cannot tell them "
+    "from the horn offsets) and the neck (at home throughout the sweep): design values"
+)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "identify",
+        help="fit a build's parameters to its calibration sweep (a per-unit twin)",
+        description="Fit the link geometry, horn offsets, axis tilts, camera mounts, optical-centre offsets, "
+        "principal points and lens distortion of the unit a calibration was taken on, by least squares on "
+        "the ChArUco corners' reprojection error, and write the build file (load it with --build FILE).",
+    )
+    p.add_argument("--calibration", required=True, metavar="FILE", help="calibration file (`dijit calibrate`)")
+    p.add_argument("--out", required=True, metavar="FILE", help="build file to write (.json)")
+    p.add_argument("--name", default="identified", help="the build's name, the start of its build id")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def report(result, calibration) -> dict:
+    """What the build file keeps of the identification."""
+    return {
+        "calibration_build_id": calibration.build_id,
+        "image_size": list(calibration.image_size),
+        "rms_px": result.rms_px,
+        "design_rms_px": result.design_rms_px,
+        "n_views": result.n_views,
+        "n_corners": result.n_corners,
+        "duration_s": round(result.duration_s, 2),
+        "parameters": [dataclasses.asdict(p) for p in result.parameters],
+        "not_fitted": NOT_FITTED,
+    }
+
+
+def run(args) -> int:
+    from baselines.homography.calibration_file import load_calibration
+    from dijit_gym.atomic import check_output_file
+    from dijit_gym.identify.fit import check_observations, identify
+    from dijit_gym.markers import BoardSpec
+    from dijit_gym.sim.build_file import SUFFIX, save_build
+
+    out = check_output_file(args.out, "build file", suffixes=(SUFFIX,))
+    cal = load_calibration(args.calibration)
+    check_observations(cal.observations)
+    board = BoardSpec(**cal.board) if cal.board else BoardSpec()
+    result = identify(cal.observations, cal.image_size, board, name=args.name, progress=not args.no_progress)
+    save_build(result.build, out, identification=report(result, cal))
+    print(f"identified build {result.build.build_id} from calibration of {cal.build_id} in {result.duration_s:.1f} s")
+    for cam in result.rms_px:
+        print(
+            f"  {cam}: reprojection RMS {result.rms_px[cam]:.2f} px (design build {result.design_rms_px[cam]:.2f} px), "
+            f"{result.n_views[cam]} views, {result.n_corners[cam]} corners"
+        )
+    print(f"  {'parameter':34s} {'design':>11s} {'fitted':>11s} {'std err':>10s}")
+    for p in result.parameters:
+        if p.observed:
+            print(f"  {p.name:34s} {p.design:11.5g} {p.value:11.5g} {p.se:10.3g} {p.unit}")
+    hidden = [p.name for p in result.parameters if not p.observed]
+    if hidden:
+        print(f"  not observed by this sweep, kept at design: {', '.join(hidden)}")
+    print(f"  not fitted: {NOT_FITTED}")
+    print(f"wrote {out}")
+    return 0

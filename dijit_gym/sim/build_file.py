@@ -1,0 +1,124 @@
+"""A build kept as a file (`dijit identify` writes one): versioned, checksummed, bound to the twin version.
+
+The file holds every `BuildParams` field, the build id it had when written (checked on loading:
+the same parameters give the same id, so calibrations made on the build stay its own), the twin
+version it was identified on (`dijit_gym.sim.TWIN_VERSION`; another twin moves the same parameters
+differently, so such a file is refused) and, optionally, the identification report. Written
+atomically; a damaged or foreign file is a one-line `BuildFileError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from pathlib import Path
+
+from dijit_gym.atomic import atomic_write_text
+from dijit_gym.sim.build import BuildParams, EyeBuild
+from dijit_gym.sim.linkage import EyeLinkage, FourBar, NeckLinkage
+
+FORMAT_NAME = "dijit-gym/build"
+FORMAT_VERSION = 1
+SUFFIX = ".json"
+
+
+class BuildFileError(ValueError):
+    """A build file that cannot be used: missing, damaged, of another format or twin version."""
+
+
+def build_to_dict(build: BuildParams) -> dict:
+    """Every field of `build` as plain JSON values."""
+    return json.loads(json.dumps(dataclasses.asdict(build)))
+
+
+def build_from_dict(d: dict) -> BuildParams:
+    def eye(e: dict) -> EyeBuild:
+        link = dict(e["linkage"])
+        linkage = EyeLinkage(
+            pan=FourBar(**link.pop("pan")),
+            tilt=FourBar(**link.pop("tilt")),
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in link.items()},
+        )
+        rest = {k: tuple(v) for k, v in e.items() if k != "linkage"}
+        return EyeBuild(linkage=linkage, **rest)
+
+    fields = {k: tuple(v) for k, v in d.items() if k not in ("name", "eyes", "neck")}
+    neck = {k: tuple(v) if isinstance(v, list) else v for k, v in d["neck"].items()}
+    return BuildParams(
+        name=str(d["name"]),
+        eyes={cam: eye(e) for cam, e in d["eyes"].items()},
+        neck=NeckLinkage(**neck),
+        **fields,
+    )
+
+
+def _checksum(payload: dict) -> str:
+    canonical = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def save_build(build: BuildParams, path: str | os.PathLike, *, identification: dict | None = None) -> Path:
+    """Write `build` (and the report that identified it) to `path`, atomically."""
+    from dijit_gym.sim import TWIN_VERSION
+
+    payload = {
+        "build_id": build.build_id,
+        "twin_version": TWIN_VERSION,
+        "build": build_to_dict(build),
+        "identification": identification,
+    }
+    doc = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "sha256": _checksum(payload), "payload": payload}
+    return atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False))
+
+
+def read_build_file(path: str | os.PathLike) -> dict:
+    """The checked payload of a build file: build_id, twin_version, build, identification."""
+    from dijit_gym.sim import TWIN_VERSION
+
+    path = Path(path)
+    if not path.is_file():
+        raise BuildFileError(f"no build file at {path}; `dijit identify` writes one")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise BuildFileError(f"build file {path} is damaged (not valid JSON: {exc})") from None
+    except OSError as exc:
+        raise BuildFileError(f"build file {path} cannot be read ({exc.strerror or exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
+        raise BuildFileError(f"{path} is not a dijit-gym build file (format {FORMAT_NAME!r})")
+    if doc.get("format_version") != FORMAT_VERSION:
+        raise BuildFileError(
+            f"build file {path} has format version {doc.get('format_version')!r}; this dijit-gym reads "
+            f"version {FORMAT_VERSION}"
+        )
+    payload = doc.get("payload")
+    if not isinstance(payload, dict) or doc.get("sha256") != _checksum(payload):
+        raise BuildFileError(f"build file {path} is damaged (checksum mismatch)")
+    if payload.get("twin_version") != TWIN_VERSION:
+        raise BuildFileError(
+            f"build file {path} was identified on twin version {payload.get('twin_version')!r}, this is twin "
+            f"version {TWIN_VERSION}; identify it again (`dijit identify`) from a calibration on this twin"
+        )
+    return payload
+
+
+def load_build(path: str | os.PathLike) -> BuildParams:
+    """The BuildParams a build file holds (checked: format, checksum, twin version, build id)."""
+    payload = read_build_file(path)
+    try:
+        build = build_from_dict(payload["build"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise BuildFileError(f"build file {path} is damaged ({exc})") from None
+    if build.build_id != payload.get("build_id"):
+        raise BuildFileError(
+            f"build file {path} gives build id {build.build_id}, not the {payload.get('build_id')!r} it was "
+            "written with (written by another dijit-gym version?)"
+        )
+    return build
+
+
+def is_build_file(build) -> bool:
+    """Whether `build` (as `make_build` takes it) names a build file: a path ending in .json."""
+    return isinstance(build, (str, os.PathLike)) and str(build).lower().endswith(SUFFIX)
