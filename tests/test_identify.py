@@ -5,16 +5,20 @@ One real calibration of a seeded build (real renderer, OpenCV ChArUco detection)
 10 deg grid is shared by the module; the full sweep with lens distortion is `slow`.
 """
 
+import argparse
 import dataclasses
 import json
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
+import dijit_gym  # noqa: F401  (registers the env ids)
 from baselines.homography import calibration_file as cf
 from baselines.homography.calibration import CalibrationConfig, calibrate, fit_board_homography
 from baselines.homography.mapping import SaccadeMapping
 from dijit_gym.cli import main
+from dijit_gym.evaluation.cli import add_build_arguments, build_of
 from dijit_gym.head import CAMERAS
 from dijit_gym.identify.fit import IdentificationError, check_observations, identify, reprojection_rms
 from dijit_gym.identify.parameters import PARAMETERS, design_build, from_vector, to_vector
@@ -26,6 +30,8 @@ from dijit_gym.sim.eye_geometry import CameraPoses
 SEED = 3
 SIZE = (320, 216)
 SMALL_SWEEP = CalibrationConfig(step_deg=10)
+# The fixation env under whichever twin version is registered (the ids carry it: -vN).
+FIXATION_ID = next(name for name in gym.registry if name.startswith("Dijit/Fixation-v"))
 
 
 @pytest.fixture(scope="module")
@@ -127,6 +133,16 @@ def test_the_build_file_is_a_build_everywhere_a_seed_is(identified, tmp_path):
         assert head.build_id == build.build_id
     again = save_build(build, tmp_path / "again.json")
     assert load_build(again) == build
+    assert main(["render", "--build", str(out), "--size", "64", "48", "--out", str(tmp_path / "eyes.png")]) == 0
+    env = gym.make(FIXATION_ID, build=str(out), image_size=(64, 48))
+    try:
+        env.reset(seed=0)
+        assert env.unwrapped.head.build_id == build.build_id
+    finally:
+        env.close()
+    parser = argparse.ArgumentParser()
+    add_build_arguments(parser)
+    assert build_of(parser.parse_args(["--build", str(out)])) == str(out)
 
 
 def test_bad_inputs_are_one_line_errors(sweep, identified, tmp_path, capsys):

@@ -19,7 +19,7 @@ def image_size(text: str) -> tuple[int, int]:
 
 
 def add_build_arguments(parser: argparse.ArgumentParser) -> None:
-    """--build-seed N | --build nominal, shared with `dijit calibrate`."""
+    """--build-seed N | --build nominal|FILE, shared with `dijit calibrate`."""
     group = parser.add_mutually_exclusive_group()
     group.add_argument(
         "--build-seed",
@@ -28,7 +28,13 @@ def add_build_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="realistic simulated build to use (default 0)",
     )
-    group.add_argument("--build", choices=("nominal",), default=None, help="the ideal simulated head")
+    group.add_argument(
+        "--build",
+        type=build_name,
+        default=None,
+        metavar="nominal|FILE",
+        help="'nominal' (the ideal simulated head) or a build file (.json, `dijit identify` writes one)",
+    )
     parser.add_argument(
         "--image-size",
         type=image_size,
@@ -36,6 +42,13 @@ def add_build_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="WxH",
         help="camera resolution (default 640x432)",
     )
+
+
+def build_name(text: str) -> str:
+    """--build: 'nominal' or a build file."""
+    if text == "nominal" or text.lower().endswith(".json"):
+        return text
+    raise argparse.ArgumentTypeError(f"must be 'nominal' or a build file (.json); got {text!r} (a seed: --build-seed)")
 
 
 def build_of(args) -> int | str:
