@@ -6,15 +6,18 @@ as the twin would), the build's linkages and joint stops, MuJoCo's kinematics fo
 (`dijit_gym.sim.eye_geometry`), and the build's intrinsics and lens (`CameraIntrinsics.project`).
 The board's pose relative to the head is fitted with the build (nuisance parameters).
 
-Steps: the board alone on the design build (the start, and its RMS); every parameter (robust
-loss, finite-difference Jacobian, each parameter in units of its manufacturing spread); then a
-parameter whose standard error exceeds its spread is not observed by this sweep: it goes back to
-its design value, one at a time, worst first, until every one left is observed; a last fit of
-those. Standard errors come from the Jacobian at the solution, clustered by view and camera (the
-corners of one view share that view's servo landing error, so they are not independent),
-plus what the parameters kept at design could be (their spread, carried through the fit), and,
-for the pan and tilt horn offsets, the spread of the servos' landing offset, which a one-sided
-sweep cannot tell from them.
+Steps (`scipy.optimize.least_squares`, trust-region reflective; forward-difference Jacobian
+that follows the model's structure; each parameter in units of its manufacturing spread): the
+board alone on the design build (the start, and its RMS); every parameter, plain least squares
+(fastest from afar); then a parameter whose standard error exceeds its spread is not observed by
+this sweep: it goes back to its design value, one at a time, worst first, until every one left is
+observed; a last fit of those with a robust loss (soft L1, scale three robust sigmas).
+
+Standard errors come from the Jacobian at the solution, clustered by view and camera (the corners
+of one view share that view's servo landing error, so they are not independent), plus what the
+parameters kept at design could be (their spread, carried through the fit), and, for the pan and
+tilt horn offsets, how far a drawn unit's servos land from the design servos (RMS over draws of
+`BuildParams.from_seed`), which a one-sided sweep cannot tell from a horn offset.
 """
 
 from __future__ import annotations
@@ -299,8 +302,9 @@ class _Covariance:
 
 
 def _landing_spread_deg(observations: SweepObservations, base: BuildParams, design_out: np.ndarray) -> np.ndarray:
-    """(9,) spread (1 sigma) of the servos' mean landing offset over the sweep, across the servos
-    `BuildParams.from_seed` draws: what the horn offsets absorb from servos that are not the design's."""
+    """(9,) RMS over the servos `BuildParams.from_seed` draws of their mean landing offset from the
+    design servos' over the sweep's first views: what the horn offsets absorb from servos that are not
+    the design's."""
     fields = ("deadband_deg", "backlash_deg", "preload", "overtravel", "overshoot", "breakaway_deg")
     head = dataclasses.replace(observations, views=observations.views[: min(10, len(observations.views))])
     offsets = []
@@ -308,7 +312,7 @@ def _landing_spread_deg(observations: SweepObservations, base: BuildParams, desi
         drawn = BuildParams.from_seed(10_000 + seed)
         servos = dataclasses.replace(base, **{f: getattr(drawn, f) for f in fields})
         offsets.append((sweep_servo_outputs(head, servos) - design_out[: len(head.views)]).mean(axis=0))
-    return np.std(offsets, axis=0, ddof=1)
+    return np.sqrt(np.mean(np.square(offsets), axis=0))
 
 
 def identify(
@@ -329,7 +333,7 @@ def identify(
     base = base or design_build()
     n = len(PARAMETERS)
     width_scale = image_size[0] / 640  # robust-loss scales are given in pixels of a 640-wide image
-    bar = tqdm(total=5, desc="identifying", unit="step", disable=not progress)
+    bar = tqdm(total=6, desc="identifying", unit="step", disable=not progress)
     with bar:
         bar.set_postfix_str("replaying the sweep")
         servo_out = sweep_servo_outputs(observations, base)
@@ -368,10 +372,13 @@ def identify(
         cov = _Covariance(problem.jacobian(z, np.arange(n + 6)), problem.residuals(z), problem.cluster).of(free)
         bar.update(1)
 
+        bar.set_postfix_str("the servos' spread")
+        landing = _landing_spread_deg(observations, base, servo_out)
+        bar.update(1)
+
     se = np.ones(n + 6)  # a parameter not observed: its spread
     se[np.flatnonzero(free)] = np.sqrt(np.diag(cov))
     se = se[:n] * problem.scale
-    landing = _landing_spread_deg(observations, base, servo_out)
     for i, p in enumerate(PARAMETERS):
         motor = p.name.rsplit(".", 1)[-1]
         if ".horn_offset." in p.name and motor in ("pan", "tilt") and free[i]:

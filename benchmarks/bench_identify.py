@@ -1,0 +1,81 @@
+"""Identification of realistic simulated builds from their default calibration sweep, as JSON.
+
+For each build: the default sweep (5 deg steps, both cameras) at the given image size, then
+`identify()`. Recorded per build: identification wall time (target, issue 11: both cameras at
+most 60 s), per camera the reprojection RMS of the identified build beside the floor (the true
+build, board pose refitted, on the same observations; target: within 1.2x) and the design build's,
+and the share of observed parameters within one and within three reported standard errors of the
+true ones (target: at least 90 % within their standard errors).
+
+Run: `MUJOCO_GL=egl .venv/bin/python benchmarks/bench_identify.py [--seeds 1 2 3] [--size 640 432]
+[--out results/identify.json]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+from machine_info import emit, machine_info  # noqa: E402  (benchmarks/machine_info.py)
+
+TARGET_WALL_S = 60.0
+TARGET_RMS_RATIO = 1.2
+
+
+def run_one(seed: int, size: tuple[int, int]) -> dict:
+    from baselines.homography.calibration import calibrate
+    from dijit_gym.identify.fit import identify, reprojection_rms
+    from dijit_gym.identify.parameters import PARAMETERS, to_vector
+    from dijit_gym.sim import BuildParams, SimHead
+
+    true = BuildParams.from_seed(seed)
+    with SimHead(true, image_size=size) as head:
+        t0 = time.perf_counter()
+        cal = calibrate(head, progress=False)
+        calibrate_s = time.perf_counter() - t0
+    result = identify(cal.observations, size, progress=False)
+    floor = reprojection_rms(cal.observations, size, true)
+    truth = dict(zip([p.name for p in PARAMETERS], to_vector(true)))
+    observed = [p for p in result.parameters if p.observed]
+    z = np.array([abs(p.value - truth[p.name]) / p.se for p in observed])
+    return {
+        "build_seed": seed,
+        "calibrate_s": round(calibrate_s, 2),
+        "identify_s": round(result.duration_s, 2),
+        "rms_px": {k: round(v, 3) for k, v in result.rms_px.items()},
+        "floor_rms_px": {k: round(v, 3) for k, v in floor.items()},
+        "design_rms_px": {k: round(v, 3) for k, v in result.design_rms_px.items()},
+        "rms_over_floor": {k: round(result.rms_px[k] / floor[k], 3) for k in floor},
+        "observed": len(observed),
+        "of_parameters": len(result.parameters),
+        "within_1_se": round(float(np.mean(z < 1)), 3),
+        "within_3_se": round(float(np.mean(z < 3)), 3),
+        "not_observed": [p.name for p in result.parameters if not p.observed],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    parser.add_argument("--size", type=int, nargs=2, default=(640, 432), metavar=("W", "H"))
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+    rows = [run_one(seed, tuple(args.size)) for seed in args.seeds]
+    emit(
+        {
+            "benchmark": "identify",
+            "machine": machine_info(),
+            "image_size": list(args.size),
+            "targets": {"identify_s": TARGET_WALL_S, "rms_over_floor": TARGET_RMS_RATIO, "within_1_se": 0.9},
+            "builds": rows,
+        },
+        args.out,
+    )
+
+
+if __name__ == "__main__":
+    main()
