@@ -154,6 +154,12 @@ def test_bad_inputs_are_one_line_errors(sweep, identified, tmp_path, capsys):
     few_path = cf.save_calibration(few, tmp_path / "few.json")
     assert main(["identify", "--calibration", str(few_path), "--out", str(out), "--no-progress"]) == 2
     assert "too few views to identify a build" in capsys.readouterr().err
+    doc = json.loads(path.read_text())
+    doc["calibration"]["twin_version"] += 1
+    doc["sha256"] = cf._checksum(doc["calibration"])
+    (tmp_path / "other_twin_cal.json").write_text(json.dumps(doc))
+    assert main(["identify", "--calibration", str(tmp_path / "other_twin_cal.json"), "--out", str(out)]) == 2
+    assert "was taken on twin version" in capsys.readouterr().err
     assert main(["identify", "--calibration", str(path), "--out", str(tmp_path / "b.txt")]) == 2
     assert "must end in one of .json" in capsys.readouterr().err
     assert not out.exists()

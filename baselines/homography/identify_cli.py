@@ -46,14 +46,20 @@ def report(result, calibration) -> dict:
 
 
 def run(args) -> int:
-    from baselines.homography.calibration_file import load_calibration
+    from baselines.homography.calibration_file import CalibrationMismatchError, load_calibration
     from dijit_gym.atomic import check_output_file
     from dijit_gym.identify.fit import check_observations, identify
     from dijit_gym.markers import BoardSpec
+    from dijit_gym.sim import TWIN_VERSION
     from dijit_gym.sim.build_file import SUFFIX, save_build
 
     out = check_output_file(args.out, "build file", suffixes=(SUFFIX,))
     cal = load_calibration(args.calibration)
+    if cal.twin_version is not None and cal.twin_version != TWIN_VERSION:  # None: taken on a real head
+        raise CalibrationMismatchError(
+            f"calibration file {args.calibration} was taken on twin version {cal.twin_version}, this is twin "
+            f"version {TWIN_VERSION}; recalibrate (`dijit calibrate`)"
+        )
     check_observations(cal.observations)
     board = BoardSpec(**cal.board) if cal.board else BoardSpec()
     result = identify(cal.observations, cal.image_size, board, name=args.name, progress=not args.no_progress)
