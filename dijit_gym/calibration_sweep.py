@@ -92,9 +92,6 @@ class SweepObservations:
         seen = {cam for view in self.views for cam in view.cameras}
         return tuple(cam for cam in CAMERAS if cam in seen)
 
-    def n_corners(self, camera: str) -> int:
-        return sum(v.cameras[camera].corner_ids.size for v in self.views if camera in v.cameras)
-
     def to_dict(self) -> dict:
         return {
             "approach_deg": self.approach_deg,

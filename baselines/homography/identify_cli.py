@@ -41,6 +41,10 @@ def report(result, calibration) -> dict:
         "n_corners": result.n_corners,
         "duration_s": round(result.duration_s, 2),
         "parameters": [dataclasses.asdict(p) for p in result.parameters],
+        "board_pose": {  # fitted, head base frame (OpenCV's ChArUco object frame)
+            "rotation": result.board_pose.rotation.tolist(),
+            "origin": result.board_pose.origin.tolist(),
+        },
         "not_fitted": NOT_FITTED,
     }
 

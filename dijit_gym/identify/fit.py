@@ -239,9 +239,19 @@ class _Problem:
         rot, centre = self.poses.poses(build, self.servo_out[best : best + 1])[cam]
         return rot[0] @ cv2.Rodrigues(rvec)[0], centre[0] + rot[0] @ tvec.ravel()
 
-    def fit(self, z: np.ndarray, free: np.ndarray, f_scale: float | None, max_nfev: int | None = None) -> np.ndarray:
+    def fit(
+        self,
+        z: np.ndarray,
+        free: np.ndarray,
+        f_scale: float | None,
+        max_nfev: int | None = None,
+        progress=None,
+        ftol: float = 1e-8,
+    ) -> np.ndarray:
         """Least squares over z[free], the rest held: soft-L1 loss of scale f_scale pixels (None:
-        plain least squares, which converges fastest from far away)."""
+        plain least squares, which converges fastest from far away). `progress(evaluations, rms_px)`
+        is called after every evaluation."""
+        evaluations = [0]
         from scipy.optimize import least_squares
 
         columns = np.flatnonzero(free)
@@ -253,9 +263,13 @@ class _Problem:
 
         def residuals(zf):
             try:
-                return self.residuals(full(zf))
+                r = self.residuals(full(zf))
             except ValueError:  # a step to parameters no build has (a four-bar that cannot close)
-                return np.full(self.cluster.size, 1e3)
+                r = np.full(self.cluster.size, 1e3)
+            evaluations[0] += 1
+            if progress is not None:
+                progress(evaluations[0], float(np.sqrt(2 * np.mean(r**2))))
+            return r
 
         fit = least_squares(
             residuals,
@@ -265,6 +279,7 @@ class _Problem:
             loss="linear" if f_scale is None else "soft_l1",
             f_scale=1.0 if f_scale is None else f_scale,
             max_nfev=max_nfev,
+            ftol=ftol,
         )
         return full(fit.x)
 
@@ -315,6 +330,11 @@ def _landing_spread_deg(observations: SweepObservations, base: BuildParams, desi
     return np.sqrt(np.mean(np.square(offsets), axis=0))
 
 
+def _status(bar, stage: str):
+    """A progress callback that shows the fit's stage, evaluation count and RMS on the bar."""
+    return lambda k, rms: bar.set_postfix_str(f"{stage}: evaluation {k}, RMS {rms:.2f} px", refresh=k % 5 == 0)
+
+
 def identify(
     observations: SweepObservations | None,
     image_size: tuple[int, int],
@@ -347,9 +367,9 @@ def identify(
         design_rms = problem.rms(z)
         bar.update(1)
 
-        bar.set_postfix_str("every parameter")
         free[:] = True
-        z = problem.fit(z, free, f_scale=None, max_nfev=max_nfev)
+        # (a start for the next steps: stop once the cost changes by less than 1e-4 a step)
+        z = problem.fit(z, free, f_scale=None, max_nfev=max_nfev, progress=_status(bar, "every parameter"), ftol=1e-4)
         bar.update(1)
 
         bar.set_postfix_str("which are observed")
@@ -365,10 +385,10 @@ def identify(
             free[worst] = False
         bar.update(1)
 
-        bar.set_postfix_str("the observed parameters")
         z = np.where(free, z, 0.0)
         mad = 1.4826 * float(np.median(np.abs(res)))
-        z = problem.fit(z, free, f_scale=max(3 * mad, 0.05), max_nfev=max_nfev)
+        status = _status(bar, f"the {int(free[:n].sum())} observed parameters")
+        z = problem.fit(z, free, f_scale=max(3 * mad, 0.05), max_nfev=max_nfev, progress=status)
         cov = _Covariance(problem.jacobian(z, np.arange(n + 6)), problem.residuals(z), problem.cluster).of(free)
         bar.update(1)
 

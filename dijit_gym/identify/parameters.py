@@ -80,9 +80,9 @@ def camera_of(index: int) -> str:
 
 
 def design_build(name: str = "design") -> BuildParams:
-    """The design head without manufacturing deviations: the centre of what `BuildParams.from_seed`
-    draws (design linkages and optical offset, datasheet deadband, design play and repeatability,
-    load effects at the middle of their ranges, track error and distortion zero)."""
+    """The design head without manufacturing deviations: design linkages and optical offset,
+    datasheet deadband, design play and repeatability, load effects at the middle of their intended
+    ranges (`LOAD_EFFECT_RANGES`), no track error, no distortion."""
     linkage = EyeLinkage(
         pan=b.DESIGN_PAN,
         tilt=b.DESIGN_TILT,
