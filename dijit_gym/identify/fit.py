@@ -35,7 +35,7 @@ from dijit_gym.markers import BOARD, BoardSpec, board_corners_local
 from dijit_gym.sim.build import BuildParams
 from dijit_gym.sim.eye_geometry import CameraPoses, eye_intrinsics
 
-MIN_VIEWS = 12  # per camera, with at least MIN_VIEW_CORNERS corners: a fraction of the 117 of a default sweep
+MIN_VIEWS = 12  # per camera, with at least MIN_VIEW_CORNERS corners: a tenth of the 130 of a default sweep
 MIN_VIEW_CORNERS = 6  # as the homography calibration's min_corners
 BOARD_SCALE = (0.02,) * 3 + (0.01,) * 3  # rad, m: the board pose's fit units
 OBSERVED_MAX_SE = 1.0  # in units of a parameter's spread: above it the sweep does not pin it down
