@@ -137,9 +137,18 @@ class _Problem:
             self.px[cam] = np.concatenate([c.corner_px for _, c in used])
             self.rows[cam] = slice(at, at + 2 * self.ids[cam].size)  # u and v of each of its corners
             at += 2 * self.ids[cam].size
-        # One cluster per (camera, view): its corners share the view's servo landing error.
-        clusters = [self.view[cam] + e * len(observations.views) for e, cam in enumerate(CAMERAS)]
-        self.cluster = np.repeat(np.concatenate(clusters), 2)
+        # Residuals that share an error: the corners of one (camera, view) share that view's servo
+        # landing error; the views of one pan (tilt) motor value share its potentiometer track error.
+        views = len(observations.views)
+        motors = np.array([v.motors for v in observations.views])
+        self.clusters = {
+            name: np.repeat(np.concatenate([key(e, cam) + e * (views + 1000) for e, cam in enumerate(CAMERAS)]), 2)
+            for name, key in (
+                ("view", lambda e, cam: self.view[cam]),
+                ("pan", lambda e, cam: motors[self.view[cam], PAN_TILT[cam][0]] + 500),
+                ("tilt", lambda e, cam: motors[self.view[cam], PAN_TILT[cam][1]] + 500),
+            )
+        }
         self.scale = np.array([p.scale for p in PARAMETERS])
         self.kind = [p.kind for p in PARAMETERS]
 
@@ -265,7 +274,7 @@ class _Problem:
             try:
                 r = self.residuals(full(zf))
             except ValueError:  # a step to parameters no build has (a four-bar that cannot close)
-                r = np.full(self.cluster.size, 1e3)
+                r = np.full(self.clusters["view"].size, 1e3)
             evaluations[0] += 1
             if progress is not None:
                 progress(evaluations[0], float(np.sqrt(2 * np.mean(r**2))))
@@ -285,17 +294,23 @@ class _Problem:
 
 
 class _Covariance:
-    """Covariances of subsets of the parameters at one solution (Jacobian `jac`, residuals `res`):
-    per parameter the larger of the cluster-robust (sandwich) estimate and the plain one from the
-    residual variance."""
+    """Covariances of subsets of the parameters at one solution (Jacobian `jac`, residuals `res`).
 
-    def __init__(self, jac: np.ndarray, res: np.ndarray, cluster: np.ndarray):
+    Per parameter the largest of: the plain estimate from the residual variance; the cluster-robust
+    (sandwich) one with a cluster per (camera, view); the two-way one over pan and tilt motor values
+    (Cameron, Gelbach and Miller: pan + tilt - their intersection, the view), for errors that repeat
+    wherever a motor value does (a potentiometer track's)."""
+
+    def __init__(self, jac: np.ndarray, res: np.ndarray, clusters: dict):
         self.info = jac.T @ jac
         self.res_var = float(res @ res)
         self.n_res = res.size
-        groups = np.unique(cluster, return_inverse=True)[1]
-        self.scores = np.zeros((groups.max() + 1, jac.shape[1]))
-        np.add.at(self.scores, groups, jac * res[:, None])
+        self.scores = {}
+        for name, labels in clusters.items():
+            groups = np.unique(labels, return_inverse=True)[1]
+            scores = np.zeros((groups.max() + 1, jac.shape[1]))
+            np.add.at(scores, groups, jac * res[:, None])
+            self.scores[name] = scores
 
     def of(self, free: np.ndarray, consider: bool = True) -> np.ndarray:
         """Covariance of the parameters `free`; with `consider`, the others contribute their spread
@@ -303,13 +318,16 @@ class _Covariance:
         info = self.info[np.ix_(free, free)]
         ridge = 1e-12 * np.trace(info) / max(1, len(info))
         a = np.linalg.inv(info + ridge * np.eye(len(info)))
+
+        def sandwich(name):
+            u = self.scores[name][:, free]
+            return a @ (u.T @ u) @ a * len(u) / max(1, len(u) - 1)
+
         plain = a * self.res_var / max(1, self.n_res - int(free.sum()))
-        u = self.scores[:, free]
-        g = len(u)
-        robust = a @ (u.T @ u) @ a * g / max(1, g - 1)
-        cov = robust if np.trace(robust) >= np.trace(plain) else plain
-        cov = cov.copy()
-        np.fill_diagonal(cov, np.maximum(np.diag(robust), np.diag(plain)))
+        by_view = sandwich("view")
+        two_way = sandwich("pan") + sandwich("tilt") - by_view
+        cov = max((plain, by_view, two_way), key=np.trace).copy()
+        np.fill_diagonal(cov, np.max([np.diag(plain), np.diag(by_view), np.diag(two_way)], axis=0))
         if consider and not free.all():
             sens = a @ self.info[np.ix_(free, ~free)]
             cov = cov + sens @ sens.T
@@ -373,7 +391,7 @@ def identify(
         bar.update(1)
 
         bar.set_postfix_str("which are observed")
-        covariance = _Covariance(problem.jacobian(z, np.arange(n + 6)), problem.residuals(z), problem.cluster)
+        covariance = _Covariance(problem.jacobian(z, np.arange(n + 6)), problem.residuals(z), problem.clusters)
         res = problem.residuals(z)
         while True:
             se = np.zeros(n + 6)
@@ -389,7 +407,7 @@ def identify(
         mad = 1.4826 * float(np.median(np.abs(res)))
         status = _status(bar, f"the {int(free[:n].sum())} observed parameters")
         z = problem.fit(z, free, f_scale=max(3 * mad, 0.05), max_nfev=max_nfev, progress=status)
-        cov = _Covariance(problem.jacobian(z, np.arange(n + 6)), problem.residuals(z), problem.cluster).of(free)
+        cov = _Covariance(problem.jacobian(z, np.arange(n + 6)), problem.residuals(z), problem.clusters).of(free)
         bar.update(1)
 
         bar.set_postfix_str("the servos' spread")
