@@ -93,7 +93,7 @@ def test_a_version_1_file_still_serves_the_homography_controller(sweep, tmp_path
     assert (old_plan.pan, old_plan.tilt) == (new_plan.pan, new_plan.tilt)
 
 
-def test_camera_poses_are_the_simulated_head_s(sweep):
+def test_camera_poses_are_the_simulated_head_s():
     build = BuildParams.from_seed(SEED)
     with SimHead(build, image_size=(64, 48)) as head:
         head.move(np.array([12, -7, 2, -9, 15, -1, 0, 0, 0]))

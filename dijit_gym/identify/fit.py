@@ -13,8 +13,9 @@ board alone on the design build (the start, and its RMS); every parameter, plain
 this sweep: it goes back to its design value, one at a time, worst first, until every one left is
 observed; a last fit of those with a robust loss (soft L1, scale three robust sigmas).
 
-Standard errors come from the Jacobian at the solution, clustered by view and camera (the corners
-of one view share that view's servo landing error, so they are not independent), plus what the
+Standard errors come from the Jacobian at the solution, cluster-robust (the corners of one view
+share that view's servo landing error, the views of one motor value its potentiometer track
+error, so they are not independent: `_Covariance`), plus what the
 parameters kept at design could be (their spread, carried through the fit), and, for the pan and
 tilt horn offsets, how far a drawn unit's servos land from the design servos (RMS over draws of
 `BuildParams.from_seed`), which a one-sided sweep cannot tell from a horn offset.
