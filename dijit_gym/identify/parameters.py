@@ -82,7 +82,7 @@ def camera_of(index: int) -> str:
 def design_build(name: str = "design") -> BuildParams:
     """The design head without manufacturing deviations: design linkages and optical offset,
     datasheet deadband, design play and repeatability, load effects at the middle of their intended
-    ranges (`LOAD_EFFECT_RANGES`), no track error, no distortion."""
+    ranges (`LOAD_EFFECT_RANGES`) where the twin's builds have them, no track error, no distortion."""
     linkage = EyeLinkage(
         pan=b.DESIGN_PAN,
         tilt=b.DESIGN_TILT,
@@ -90,10 +90,13 @@ def design_build(name: str = "design") -> BuildParams:
         tilt_from_pan=b.DESIGN_TILT_FROM_PAN,
     )
     eye = EyeBuild(linkage=linkage, optical_offset_m=tuple(b.DESIGN_OPTICAL_OFFSET_M))
+    # Load effects: the middle of their intended ranges where this twin version's builds have them
+    # (`from_seed` draws them), none where it does not.
+    drawn = [BuildParams.from_seed(seed) for seed in range(4)]
     middle = {
         field: tuple(float(np.mean(ranges[b.motor_kind(spec.name)])) for spec in MOTORS)
         for field, ranges in b.LOAD_EFFECT_RANGES.items()
-        if field != "track_sd_deg"
+        if field != "track_sd_deg" and any(any(getattr(d, field)) for d in drawn)
     }
     return BuildParams(
         name=name,
