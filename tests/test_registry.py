@@ -30,7 +30,7 @@ def test_the_project_registers_its_policies_commands_and_backends():
     assert policy_names() == ("homography", "homography-pursuit", "naive", "random", "ppo:PATH", "rllib:PATH")
     assert backends.backend_names() == ("hardware", "mujoco")
     commands = set(registry.names(registry.COMMANDS))
-    assert commands == {"bench", "calibrate", "demo", "emulator", "evaluate", "render", "train"}
+    assert commands == {"bench", "calibrate", "demo", "emulator", "evaluate", "identify", "render", "train"}
     assert task_names() == ("fixation", "none", "pursuit")
 
 
