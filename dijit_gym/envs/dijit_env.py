@@ -78,7 +78,7 @@ another with the same kwargs, and give vector envs factories (`gym.make_vec`, `S
 | `neck` | False | fixation also drives the neck motors (a bool) |
 | `corrective` | "if_needed" | "if_needed", "always" or "never" |
 | `corrective_threshold_deg` | 1.0 | paper: corrective saccade only above 1 deg; finite, >= 0 |
-| `build` | 0 | "nominal" (ideal head) or a build seed (one realistic unit) |
+| `build` | 0 | "nominal" (ideal head), a build seed (one realistic unit), a build file (`dijit identify`) or a `BuildParams` |
 | `build_seed` | None | alias of `build` for an integer seed |
 | `image_size` | (640, 432) | camera resolution (the sensor's 3088x2076 aspect); 16x16 .. 1280x960 simulated, up to 3088x2076 on hardware |
 | `obs_image_size` | (84, 84) | resolution of pixel observations (same field of view); 16x16 .. 1280x960 |

@@ -104,7 +104,7 @@ def design_build(name: str = "design") -> BuildParams:
         neck=NeckLinkage(lever_ratio=0.75),
         deadband_deg=tuple(SERVOS[spec.servo].deadband_deg for spec in MOTORS),
         backlash_deg=tuple(b.DESIGN_BACKLASH_DEG[b.motor_kind(spec.name)] for spec in MOTORS),
-        repeatability_deg=(b.SERVO_REPEATABILITY_DEG,) * N_MOTORS,
+        repeatability_deg=tuple(b.SERVO_REPEATABILITY_DEG[b.motor_kind(spec.name)] for spec in MOTORS),
         **middle,
     )
 
