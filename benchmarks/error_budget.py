@@ -3,13 +3,13 @@
 Each cause of error the twin models beside the build's geometry (lens distortion, the servos'
 deadband, backlash and potentiometer repeatability, and the load effects: tilt preload, the
 amplitude-proportional landing error, the potentiometer track error, static friction) is switched
-on alone and off alone; the geometry deviations stay in every variant. Detection is the
+on alone (`--all-but`: also off alone); the geometry deviations stay in every variant. Detection is the
 ground-truth projection throughout, so the figures are the physical causes', and one more run
 detects with ArUco as the protocol does by default. Prints JSON: per variant and eye, the mean
 primary error, per amplitude bin, and the mean after the corrective saccade.
 
-Usage: python benchmarks/error_budget.py [BUILD_SEED] [--causes NAME,...]
-(about 20 s a variant here: each calibrates afresh; all variants of one build: ~6 minutes).
+Usage: python benchmarks/error_budget.py [BUILD_SEED] [--causes NAME,...] [--all-but]
+(about 20 s a variant here: each calibrates afresh; the default 11 variants: ~4 minutes).
 """
 
 import argparse
@@ -49,21 +49,23 @@ def without(build: BuildParams, causes, label: str) -> BuildParams:
     return dataclasses.replace(build, name=f"{build.name}-{label}", **changes)
 
 
-def plans(base: BuildParams, causes: tuple[str, ...]) -> list[tuple[str, BuildParams, str]]:
-    """(label, build, detector) of every variant: all causes, none, each alone, all but each."""
-    out = [("all", base, "projection"), ("all, ArUco detection", base, "aruco")]
-    out.append(("none", without(base, tuple(CAUSES), "none"), "projection"))
+def plans(base: BuildParams, causes: tuple[str, ...], all_but: bool = False) -> list[tuple[str, BuildParams, str]]:
+    """(label, build, detector) of every variant: none, each cause alone, all (and, with `all_but`,
+    all but each)."""
+    out = [("none", without(base, tuple(CAUSES), "none"), "projection")]
     for cause in causes:
         others = tuple(c for c in CAUSES if c != cause)
         out.append((f"{cause} alone", without(base, others, f"only-{cause}"), "projection"))
-        out.append((f"all but {cause}", without(base, (cause,), f"no-{cause}"), "projection"))
+    out += [("all", base, "projection"), ("all, ArUco detection", base, "aruco")]
+    if all_but:
+        out += [(f"all but {cause}", without(base, (cause,), f"no-{cause}"), "projection") for cause in causes]
     return out
 
 
-def main(seed: int, causes: tuple[str, ...] = tuple(CAUSES)) -> dict:
+def main(seed: int, causes: tuple[str, ...] = tuple(CAUSES), all_but: bool = False) -> dict:
     out = {"build_seed": seed, "policy": "homography", "variants": {}}
     with fresh_calibration_cache() as tmp:
-        for label, build, detector in plans(BuildParams.from_seed(seed), causes):
+        for label, build, detector in plans(BuildParams.from_seed(seed), causes, all_but):
             config = ProtocolConfig(repeat_positions=0, repeats=0, detector=detector)
             where = os.path.join(tmp, f"{build.name}-{detector}")
             report, _ = evaluate("homography", build=build, out_dir=where, config=config, progress=False)
@@ -91,6 +93,7 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("seed", nargs="?", type=int, default=0, help="build seed (default 0)")
     parser.add_argument("--causes", default=",".join(CAUSES), help=f"which causes to vary: {', '.join(CAUSES)}")
+    parser.add_argument("--all-but", action="store_true", help="also all causes but each one in turn")
     args = parser.parse_args()
     try:
         chosen = _causes(args.causes)
@@ -99,4 +102,4 @@ if __name__ == "__main__":
     except ValueError as exc:
         print(f"error_budget: {exc}", file=sys.stderr)
         sys.exit(2)
-    print(json.dumps(main(args.seed, chosen), indent=2))
+    print(json.dumps(main(args.seed, chosen, args.all_but), indent=2))

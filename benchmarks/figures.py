@@ -3,7 +3,7 @@
 Sections (`--only A,B` runs some; the others keep their recorded values in the output file):
 - controller: homography and naive on builds 0, 1, 2 and the held-out builds 100-102, random
   on build 0; the paper's 175 trials, seed 0 (deterministic on a given machine).
-- error_budget: the homography on build 0 with each cause of error alone and all but it.
+- error_budget: the homography on build 0 with each cause of error alone and all together.
 - bench: `dijit bench` (fair floors), with the C tick loop and with the numpy one.
 - calibration_bench: `benchmarks/bench_calibration.py` (calibration beside its floor, saccade time).
 - training_bench: `benchmarks/bench_training.py` (PPO training rate beside the env's own).
