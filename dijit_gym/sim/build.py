@@ -90,7 +90,7 @@ STRONGEST_DISTORTIONS = tuple(
 # ranges per motor (twin version 1 on). Ranges per motor kind, all estimates (the paper gives no
 # servo figures): centred on the combination that came closest to the paper's error shape
 # (benchmarks/shape_targets.py), each as wide as that fit leaves room for.
-# - preload (share of the play a steady load holds closed, signed by the flank it loads; in
+# - preload, tilt 0.5-0.9 (share of the play a steady load holds closed, signed by the flank it loads; in
 #   linkage.ServoPlay): the camera (~50 g with lens and frame, estimate) has its centre of mass
 #   ~10 mm ahead of the tilt axis (DESIGN_OPTICAL_OFFSET_M): ~5 mN m of gravity torque on the tilt
 #   servo, of the order of the printed pivots' friction, so it holds part to all of the tilt play
@@ -107,15 +107,17 @@ STRONGEST_DISTORTIONS = tuple(
 #   plans from the calibrated view of the state it landed in, not from where it landed. Its
 #   cause on an MG90S under the camera's load is not identified (elastic wind-up of gears and
 #   printed links held by pivot friction, or the drive cut on entering the deadband at a speed
-#   that grows with the move); -0.08 to 0 is fitted to the paper's error-vs-amplitude trend.
+#   that grows with the move); pan -0.09 to -0.05, tilt -0.05 to -0.01 are fitted to the paper's
+#   error-vs-amplitude trend (without it the twin's error is flat in amplitude: error_budget.py).
 # - track_sd_deg (carbon-track potentiometer: resistance not uniform along the track, so each
 #   position reads off by its own repeatable amount, independent from degree to degree):
-#   0.15-0.5 deg. Calibration absorbs it at its 5 deg nodes only; a corrective saccade lands on
+#   pan 0.18-0.32, tilt 0.1-0.2 deg. Calibration absorbs it at its 5 deg nodes only; a corrective saccade lands on
 #   another degree with another error; repeats of one saccade land alike (tight repeatability).
 # - breakaway_deg (static friction of the gear train and the loaded frame: from rest a servo
 #   starts only for a change of target larger than this; once moving, the datasheet deadband
-#   holds): 0-2 deg, above the 0.45 deg datasheet deadband (a one- or two-step corrective
-#   saccade then often does not move the servo at all).
+#   holds): 1.4-2.2 deg, above the 0.45 deg datasheet deadband (a one- or two-step corrective
+#   saccade then often does not move the servo at all: without it corrections are twice as
+#   effective as the paper's).
 LOAD_EFFECT_RANGES = {
     "preload": {"pan": (0.0, 0.0), "tilt": (0.5, 0.9), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overtravel": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
