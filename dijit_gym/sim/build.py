@@ -116,8 +116,8 @@ STRONGEST_DISTORTIONS = tuple(
 # - breakaway_deg (static friction of the gear train and the loaded frame: from rest a servo
 #   starts only for a change of target larger than this; once moving, the datasheet deadband
 #   holds): 1.4-2.2 deg, above the 0.45 deg datasheet deadband (a one- or two-step corrective
-#   saccade then often does not move the servo at all: without it corrections are twice as
-#   effective as the paper's).
+#   saccade then often does not move the servo at all: without it the error after the
+#   corrective saccade falls to 0.57 deg on build 0, the paper's being 0.93 / 0.95).
 LOAD_EFFECT_RANGES = {
     "preload": {"pan": (0.0, 0.0), "tilt": (0.5, 0.9), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overtravel": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
