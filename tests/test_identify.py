@@ -17,6 +17,7 @@ import dijit_gym  # noqa: F401  (registers the env ids)
 from baselines.homography import calibration_file as cf
 from baselines.homography.calibration import CalibrationConfig, calibrate, fit_board_homography
 from baselines.homography.mapping import SaccadeMapping
+from dijit_gym.checked_json import checksum
 from dijit_gym.cli import main
 from dijit_gym.evaluation.cli import add_build_arguments, build_of
 from dijit_gym.head import CAMERAS
@@ -56,7 +57,7 @@ def _v1_copy(path, tmp_path):
     doc = json.loads(path.read_text())
     del doc["calibration"]["observations"]
     doc["format_version"] = 1
-    doc["sha256"] = cf._checksum(doc["calibration"])
+    doc["sha256"] = checksum(doc["calibration"])
     v1 = tmp_path / "v1.json"
     v1.write_text(json.dumps(doc))
     return v1
@@ -156,7 +157,7 @@ def test_bad_inputs_are_one_line_errors(sweep, identified, tmp_path, capsys):
     assert "too few views to identify a build" in capsys.readouterr().err
     doc = json.loads(path.read_text())
     doc["calibration"]["twin_version"] += 1
-    doc["sha256"] = cf._checksum(doc["calibration"])
+    doc["sha256"] = checksum(doc["calibration"])
     (tmp_path / "other_twin_cal.json").write_text(json.dumps(doc))
     assert main(["identify", "--calibration", str(tmp_path / "other_twin_cal.json"), "--out", str(out)]) == 2
     assert "was taken on twin version" in capsys.readouterr().err
@@ -174,7 +175,7 @@ def test_bad_inputs_are_one_line_errors(sweep, identified, tmp_path, capsys):
         load_build(tmp_path / "edited.json")
     doc = json.loads(good.read_text())
     doc["payload"]["twin_version"] += 1
-    doc["sha256"] = cf._checksum(doc["payload"])
+    doc["sha256"] = checksum(doc["payload"])
     (tmp_path / "other_twin.json").write_text(json.dumps(doc))
     with pytest.raises(BuildFileError, match="identified on twin version"):
         make_build(str(tmp_path / "other_twin.json"))

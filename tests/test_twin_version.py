@@ -50,11 +50,11 @@ def calibration_file(env, tmp_path_factory):
 
 
 def _edit_calibration(path, out, edit):
-    from baselines.homography.calibration_file import _checksum
+    from dijit_gym.checked_json import checksum
 
     doc = json.loads(path.read_text())
     edit(doc["calibration"])
-    doc["sha256"] = _checksum(doc["calibration"])  # as the other version's code would have written it
+    doc["sha256"] = checksum(doc["calibration"])  # as the other version's code would have written it
     out.write_text(json.dumps(doc))
     return out
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import hashlib
 import json
 import os
 import re
@@ -33,6 +32,7 @@ import numpy as np
 
 from dijit_gym.atomic import atomic_write_text
 from dijit_gym.calibration_sweep import SweepObservations
+from dijit_gym.checked_json import checksum, read_checked_json
 
 FORMAT_NAME = "dijit-gym/homography-calibration"
 FORMAT_VERSION = 2  # what is written
@@ -231,11 +231,6 @@ def calibration_from_dict(d: dict) -> Calibration:
     )
 
 
-def _checksum(payload: dict) -> str:
-    canonical = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(canonical.encode()).hexdigest()
-
-
 def save_calibration(cal: Calibration, path: str | os.PathLike) -> Path:
     """Write atomically: a reader sees the old file or the new one, never half of one."""
     path = Path(path)
@@ -244,7 +239,7 @@ def save_calibration(cal: Calibration, path: str | os.PathLike) -> Path:
     doc = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
-        "sha256": _checksum(payload),
+        "sha256": checksum(payload),
         "calibration": payload,
     }
     return atomic_write_text(path, json.dumps(doc, allow_nan=False))
@@ -259,25 +254,16 @@ def load_calibration(
 ) -> Calibration:
     """Read a calibration file; with `build_id` (and `image_size`, `twin_version`: the head's, None
     for a real head) also check it belongs to that head."""
-    path = Path(path)
-    if not path.is_file():
-        raise CalibrationFileError(f"no calibration file at {path}; run `dijit calibrate` first")
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CalibrationFileError(f"calibration file {path} is damaged (not valid JSON: {exc})") from None
-    except OSError as exc:
-        raise CalibrationFileError(f"calibration file {path} cannot be read ({exc.strerror or exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
-        raise CalibrationFileError(f"{path} is not a dijit-gym homography calibration file")
-    if doc.get("format_version") not in READABLE_VERSIONS:
-        raise CalibrationFileError(
-            f"calibration file {path} has format version {doc.get('format_version')!r}; this version of "
-            f"dijit-gym reads versions {', '.join(map(str, READABLE_VERSIONS))}; recalibrate (`dijit calibrate`)"
-        )
-    payload = doc.get("calibration")
-    if not isinstance(payload, dict) or doc.get("sha256") != _checksum(payload):
-        raise CalibrationFileError(f"calibration file {path} is damaged (checksum mismatch); recalibrate")
+    _, payload = read_checked_json(
+        path,
+        what="homography calibration file",
+        format_name=FORMAT_NAME,
+        versions=READABLE_VERSIONS,
+        payload_key="calibration",
+        error=CalibrationFileError,
+        missing="run `dijit calibrate` first",
+        fix="recalibrate (`dijit calibrate`)",
+    )
     try:
         cal = calibration_from_dict(payload)
     except (KeyError, TypeError, ValueError) as exc:

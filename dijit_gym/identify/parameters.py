@@ -18,7 +18,7 @@ import dataclasses
 
 import numpy as np
 
-from dijit_gym.head import CAMERAS, MOTORS, N_MOTORS
+from dijit_gym.head import CAMERAS, MOTORS
 from dijit_gym.sim import build as b
 from dijit_gym.sim.build import BuildParams, EyeBuild
 from dijit_gym.sim.linkage import EyeLinkage, FourBar, NeckLinkage

@@ -10,12 +10,12 @@ atomically; a damaged or foreign file is a one-line `BuildFileError`.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
 from pathlib import Path
 
 from dijit_gym.atomic import atomic_write_text
+from dijit_gym.checked_json import checksum, read_checked_json
 from dijit_gym.sim.build import BuildParams, EyeBuild
 from dijit_gym.sim.linkage import EyeLinkage, FourBar, NeckLinkage
 
@@ -54,11 +54,6 @@ def build_from_dict(d: dict) -> BuildParams:
     )
 
 
-def _checksum(payload: dict) -> str:
-    canonical = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(canonical.encode()).hexdigest()
-
-
 def save_build(build: BuildParams, path: str | os.PathLike, *, identification: dict | None = None) -> Path:
     """Write `build` (and the report that identified it) to `path`, atomically."""
     from dijit_gym.sim import TWIN_VERSION
@@ -69,7 +64,7 @@ def save_build(build: BuildParams, path: str | os.PathLike, *, identification: d
         "build": build_to_dict(build),
         "identification": identification,
     }
-    doc = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "sha256": _checksum(payload), "payload": payload}
+    doc = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "sha256": checksum(payload), "payload": payload}
     return atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False))
 
 
@@ -77,25 +72,16 @@ def read_build_file(path: str | os.PathLike) -> dict:
     """The checked payload of a build file: build_id, twin_version, build, identification."""
     from dijit_gym.sim import TWIN_VERSION
 
-    path = Path(path)
-    if not path.is_file():
-        raise BuildFileError(f"no build file at {path}; `dijit identify` writes one")
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise BuildFileError(f"build file {path} is damaged (not valid JSON: {exc})") from None
-    except OSError as exc:
-        raise BuildFileError(f"build file {path} cannot be read ({exc.strerror or exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
-        raise BuildFileError(f"{path} is not a dijit-gym build file (format {FORMAT_NAME!r})")
-    if doc.get("format_version") != FORMAT_VERSION:
-        raise BuildFileError(
-            f"build file {path} has format version {doc.get('format_version')!r}; this dijit-gym reads "
-            f"version {FORMAT_VERSION}"
-        )
-    payload = doc.get("payload")
-    if not isinstance(payload, dict) or doc.get("sha256") != _checksum(payload):
-        raise BuildFileError(f"build file {path} is damaged (checksum mismatch)")
+    _, payload = read_checked_json(
+        path,
+        what="build file",
+        format_name=FORMAT_NAME,
+        versions=(FORMAT_VERSION,),
+        payload_key="payload",
+        error=BuildFileError,
+        missing="`dijit identify` writes one",
+        fix="identify the unit again (`dijit identify`)",
+    )
     if payload.get("twin_version") != TWIN_VERSION:
         raise BuildFileError(
             f"build file {path} was identified on twin version {payload.get('twin_version')!r}, this is twin "
