@@ -115,3 +115,41 @@ def test_evaluate_command_calibrates_first_and_writes_report_table_and_plot(tmp_
     assert "| mean error (deg) | 1.17 |" in (out / "report.md").read_text()
     assert (out / "amplitude_vs_error.png").read_bytes()[:4] == b"\x89PNG"
     assert "paper left" in capsys.readouterr().out
+
+
+class _FailsAfterFirstReset(gym.Wrapper):
+    """The real env, whose target placement fails on the 2nd to 4th resets with options (as the env
+    does where no position fits: ValueError)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.placements = 0
+
+    def reset(self, **kwargs):
+        if kwargs.get("options"):
+            self.placements += 1
+            if 1 < self.placements <= 4:
+                raise ValueError("no target position fits (injected)")
+        return self.env.reset(**kwargs)
+
+
+def test_a_target_placed_before_a_failed_try_is_placed_again_so_the_trial_can_step():
+    from dijit_gym.evaluation.protocol import place_target
+
+    env = _FailsAfterFirstReset(gym.make("Dijit/Fixation-v1", build_seed=1))
+    try:
+        env.reset(seed=0)
+        config = dataclasses.replace(SMALL, placement_retries=3)
+        # 1 deg: placed on the first try, but outside the top bin; the three later tries fail
+        _, info, used = place_target(
+            env,
+            "home",
+            {"amplitude_deg": 1.0, "direction_deg": 0.0, "depth_m": 1.0},
+            np.random.default_rng(0),
+            config,
+            bin_index=2,
+        )
+        assert env.placements == 5 and used["amplitude_deg"] == 1.0
+        env.step(np.zeros(4, np.float32))  # the env was reset again with that target: it steps
+    finally:
+        env.close()

@@ -156,14 +156,16 @@ def place_target(env, start: str, target: dict, rng: np.random.Generator, config
     the last placed target is used: the records hold the amplitudes it really had.
     """
     target, retries, last, placed = dict(target), config.placement_retries, None, None
+    placed_options, reset_failed = None, False
     for attempt in range(retries + 1):
         try:
-            obs, info = env.reset(options={"start": start, "target": target})
-            placed = (obs, info, dict(target))
+            options = {"start": start, "target": dict(target)}
+            obs, info = env.reset(options=options)
+            placed, placed_options, reset_failed = (obs, info, dict(target)), options, False
             if bin_index is None or _in_bin(info, bin_index, config):
                 return placed
         except ValueError as exc:  # no such position in view of both cameras
-            last = exc
+            last, reset_failed = exc, True
         if "position" in target:
             break
         target["direction_deg"] = float(rng.uniform(0.0, 360.0))
@@ -174,6 +176,9 @@ def place_target(env, start: str, target: dict, rng: np.random.Generator, config
         if attempt >= 2 * retries // 3:
             start = "home"
     if placed is not None:
+        if reset_failed:  # the env needs a reset after the failed try: place the last fitting target again
+            obs, info = env.reset(options=placed_options)
+            placed = (obs, info, placed[2])
         return placed
     raise RuntimeError(f"could not place a target like {target} after {retries + 1} tries: {last}")
 
