@@ -116,6 +116,7 @@ def _eye_figures(report: dict) -> dict:
             "primary_frac_lt_1": round(eye["primary"]["frac_lt_1"], 6),
             "primary_frac_lt_2": round(eye["primary"]["frac_lt_2"], 6),
             "fig5_ratio": round(bins["12+"]["mean_deg"] / bins["0-6"]["mean_deg"], 6),
+            "std_over_mean": round(eye["primary"]["std_deg"] / eye["primary"]["mean_deg"], 6),
             "corrective_mean_deg": round(eye["corrective"]["mean_deg"], 6),
             "n_lost": int(eye.get("n_lost", 0)),
         }
