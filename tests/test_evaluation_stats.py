@@ -147,3 +147,27 @@ def test_report_json_has_the_issue_fields_and_is_strict_json(tmp_path, records):
     assert f"{doc['eyes']['left']['primary']['mean_deg']:.2f}" in table
     png = save_amplitude_error_plot(records, tmp_path / "fig.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
+
+
+def test_the_amplitude_plot_draws_the_paper_s_bin_means_beside_the_run_s():
+    from dijit_gym.evaluation.plots import amplitude_error_figure
+    from dijit_gym.evaluation.report import PAPER
+
+    rng = np.random.default_rng(0)
+    records = []
+    for amp in rng.uniform(0.5, 18.0, 60):
+        eye = {"amplitude_deg": amp, "primary_deg": 0.1 * amp, "corrective_deg": 0.05 * amp, "corrected": amp > 10}
+        records.append({"left": dict(eye), "right": {**eye, "lost": "start"} if amp > 15 else dict(eye)})
+    fig = amplitude_error_figure(records)
+    try:
+        for ax, cam in zip(fig.axes, ("left", "right"), strict=True):
+            lines = {line.get_label(): line for line in ax.get_lines()}
+            paper = PAPER["eyes"][cam]["primary"]["bins"]
+            assert list(lines["paper, real head"].get_ydata()) == [paper[b] for b in ("0-6", "6-12", "12+")]
+            ours = lines["mean per bin"].get_ydata()
+            kept = [r[cam] for r in records if not r[cam].get("lost") and r[cam]["amplitude_deg"] >= 12]
+            assert ours[-1] == pytest.approx(np.mean([e["primary_deg"] for e in kept]))  # lost trials left out
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)

@@ -32,6 +32,7 @@ def amplitude_error_figure(records: list[dict], title: str = ""):
             edgecolors="tab:red",
             label="after corrective saccade",
         )
+        _bin_means(ax, cam, amp, primary, np.array([not r[cam].get("lost") for r in records], dtype=bool))
         for edge in (6, 12):
             ax.axvline(edge, color="0.8", lw=0.8, zorder=0)
         ax.axhline(1.0, color="0.6", lw=0.8, ls="--", zorder=0)
@@ -43,6 +44,35 @@ def amplitude_error_figure(records: list[dict], title: str = ""):
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
+
+
+# Where each of the paper's amplitude bins is drawn: its middle (the top bin's largest saccade 19.08 deg).
+BIN_MIDDLES_DEG = {"0-6": 3.0, "6-12": 9.0, "12+": 15.5}
+
+
+def _bin_means(ax, cam: str, amp: np.ndarray, primary: np.ndarray, kept: np.ndarray) -> None:
+    """The mean primary error per amplitude bin, this run's beside the paper's (its Fig. 5 trend)."""
+    from dijit_gym.envs.targets import amplitude_bin
+    from dijit_gym.evaluation.report import PAPER
+
+    labels = np.array([amplitude_bin(a) for a in amp])
+    xs, ours = [], []
+    for label, x in BIN_MIDDLES_DEG.items():
+        in_bin = kept & (labels == label)
+        if in_bin.any():
+            xs.append(x)
+            ours.append(float(np.mean(primary[in_bin])))
+    ax.plot(xs, ours, "s-", color="k", ms=5, lw=1.2, label="mean per bin")
+    paper = PAPER["eyes"][cam]["primary"]["bins"]
+    ax.plot(
+        list(BIN_MIDDLES_DEG.values()),
+        [paper[b] for b in BIN_MIDDLES_DEG],
+        "D--",
+        color="tab:green",
+        ms=5,
+        lw=1.2,
+        label="paper, real head",
+    )
 
 
 def save_amplitude_error_plot(records: list[dict], path: str | os.PathLike, title: str = "") -> Path:
