@@ -9,7 +9,9 @@ the primary saccade and after the corrective one. The folder is written whole (s
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 from agents.io import atomic_write_text
@@ -53,9 +55,15 @@ def compare(
     baselines=("homography", "naive"),
     trials=(91, 84),
     seed: int = 0,
+    reuse: dict | None = None,
     progress: bool = False,
 ) -> list[dict]:
-    """Every agent and baseline on every build (repeatability skipped); rows of mean errors."""
+    """Every agent and baseline on every build (repeatability skipped); rows of mean errors.
+
+    `reuse` maps a baseline's name to the report folder of an earlier evaluation of it on the
+    one build given, with the same trials (its repeatability may differ: the trials come first
+    and do not depend on it); that report is copied in instead of evaluating the baseline again.
+    """
     from agents.config import POLICY_PREFIX, read_config_file
     from dijit_gym.evaluation.evaluate import evaluate
     from dijit_gym.evaluation.protocol import ProtocolConfig
@@ -63,13 +71,18 @@ def compare(
     out_dir = check_comparison_dir(out_dir)
     configs = {str(a): read_config_file(Path(a) / "config.json") for a in agent_dirs}  # refused now, not later
     protocol = ProtocolConfig(n_home=trials[0], n_previous=trials[1], repeat_positions=0, repeats=0, seed=seed)
+    reused = {name: _reusable_report(name, Path(folder), builds, protocol) for name, folder in (reuse or {}).items()}
     rows = []
     with folder_written_whole(out_dir) as work:
         for build in builds:
             for name in baselines:
-                report, _ = evaluate(
-                    name, build=build, out_dir=work / f"{name}_{build}", config=protocol, progress=progress
-                )
+                if name in reused:
+                    shutil.copytree(reuse[name], work / f"{name}_{build}")
+                    report = reused[name]
+                else:
+                    report, _ = evaluate(
+                        name, build=build, out_dir=work / f"{name}_{build}", config=protocol, progress=progress
+                    )
                 rows.append(_row(name, build, report, None))
             for agent_dir in agent_dirs:
                 config, summary = configs[str(agent_dir)]
@@ -89,6 +102,35 @@ def compare(
         atomic_write_text(work / COMPARISON_NAME, json.dumps(rows, indent=1) + "\n")
         atomic_write_text(work / "comparison.md", markdown(rows))
     return rows
+
+
+def _reusable_report(name: str, folder: Path, builds: list, protocol) -> dict:
+    """The report in `folder`, or ValueError unless it is `name`'s on the one build with `protocol`'s trials."""
+    from dijit_gym.evaluation.evaluate import REPORT_NAME
+    from dijit_gym.sim import TWIN_VERSION
+
+    path = folder / REPORT_NAME
+    if not path.is_file():
+        raise ValueError(f"no report to reuse for {name!r}: {path} does not exist")
+    report = json.loads(path.read_text())
+    trial_keys = [f.name for f in dataclasses.fields(protocol) if not f.name.startswith("repeat")]
+    ours = dataclasses.asdict(protocol)
+    theirs = report.get("protocol", {})
+    differs = [k for k in trial_keys if json.loads(json.dumps(ours[k])) != theirs.get(k)]
+    problems = [
+        f"policy {report.get('policy')!r}" if report.get("policy") != name else "",
+        f"builds {builds} (reuse is for one build, the report's: {report.get('build_seed')})"
+        if list(builds) != [report.get("build_seed")]
+        else "",
+        f"twin version {report.get('twin_version')} (this twin: {TWIN_VERSION})"
+        if report.get("twin_version") != TWIN_VERSION
+        else "",
+        f"protocol {', '.join(differs)}" if differs else "",
+    ]
+    problems = [p for p in problems if p]
+    if problems:
+        raise ValueError(f"cannot reuse {path} for {name!r}: it differs in {'; '.join(problems)}")
+    return report
 
 
 def markdown(rows: list[dict]) -> str:

@@ -72,7 +72,10 @@ def _train_and_compare(args: argparse.Namespace) -> None:
     print(f"training the features PPO agent for {args.timesteps} saccades on build {args.build_seed} ...")
     agents.train(config, agent_dir, overwrite=True)  # the demo's own folder: a rerun replaces it
     compare_dir = args.out / "comparison"
-    rows = compare([agent_dir], [args.build_seed], compare_dir, baselines=("homography", "naive", "random"))
+    # The baselines' trials were scored above (the protocol's trials come before its repeatability
+    # test): their reports are reused, only the agent is scored now.
+    earlier = {name: args.out / name for name in BASELINES}
+    rows = compare([agent_dir], [args.build_seed], compare_dir, baselines=BASELINES, reuse=earlier, progress=True)
     print(markdown(rows))
     # compare() writes one report folder per policy: NAME_BUILD, NAME the agent folder's name.
     names = [Path(row["policy"].removeprefix("ppo:")).name for row in rows]

@@ -153,3 +153,34 @@ def test_a_target_placed_before_a_failed_try_is_placed_again_so_the_trial_can_st
         env.step(np.zeros(4, np.float32))  # the env was reset again with that target: it steps
     finally:
         env.close()
+
+
+def test_a_target_outside_its_amplitude_bin_is_refused_before_it_is_captured():
+    from dijit_gym.tasks.fixation import TargetOutsideBin
+
+    env = gym.make("Dijit/Fixation-v1", build_seed=1, head_kwargs={"target_detector": "aruco"})
+    head = env.unwrapped.head
+    captures = []
+    locate = head.locate_target
+    head.locate_target = lambda: captures.append(1) or locate()
+    try:
+        env.reset(seed=0)
+        captures.clear()
+        target = {"amplitude_deg": 10.0, "direction_deg": 30.0, "depth_m": 1.0}
+        with pytest.raises(TargetOutsideBin, match="outside 0.3-3 deg"):
+            env.reset(options={"start": "home", "target": {**target, "amplitude_bin_deg": (0.3, 3.0)}})
+        assert captures == []
+        _, info = env.reset(options={"start": "home", "target": {**target, "amplitude_bin_deg": (6.0, 20.0)}})
+        assert captures == [1] and all(6.0 <= a < 20.0 for a in info["amplitude_deg"].values())
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("bin_deg", [(6.0, 6.0), (-1.0, 2.0), (0.0, float("inf")), "0-6", (1.0,), {"lo": 1}])
+def test_a_bad_amplitude_bin_gets_a_clear_error(bin_deg):
+    env = gym.make("Dijit/Fixation-v1", build_seed=1)
+    try:
+        with pytest.raises(ValueError, match="amplitude_bin_deg"):
+            env.reset(options={"target": {"amplitude_bin_deg": bin_deg}})
+    finally:
+        env.close()

@@ -57,7 +57,9 @@ access (`dijit_gym.head.SimulationAccess`: the real head) reset waits up to `tar
 experimenter's marker. Reset options:
 `{"start": "home"|"previous", "target": {...}}`, where the target (fixation in simulation only) is
 any of `amplitude_deg` in [0, 30], `direction_deg` (finite; 0 = image right, 90 = up) and `depth_m`
-in [0.2, 10] m, or `{"position": (x, y, z)}` alone (world metres); unknown keys are refused.
+in [0.2, 10] m, and `amplitude_bin_deg` (low, high): reset raises `TargetOutsideBin` (a ValueError)
+before capturing when either eye's true amplitude is outside it (the protocol's bins); or
+`{"position": (x, y, z)}` alone (world metres); unknown keys are refused.
 
 ## Errors
 Bad arguments, reset options and actions raise ValueError or TypeError (some values of the

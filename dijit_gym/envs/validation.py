@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from dijit_gym.envs.targets import AMPLITUDE_RANGE_DEG, DEPTH_RANGE_M
 
-TARGET_KEYS = ("amplitude_deg", "direction_deg", "depth_m")
+TARGET_KEYS = ("amplitude_deg", "direction_deg", "depth_m", "amplitude_bin_deg")
 STARTS = ("home", "previous")
 
 
@@ -101,8 +101,9 @@ def check_reset_options(options, check_target=None) -> dict:
 
 
 def check_target_spec(spec) -> dict:
-    """A target option: {"amplitude_deg", "direction_deg", "depth_m"} (any subset) or {"position"}."""
-    shapes = "{'amplitude_deg', 'direction_deg', 'depth_m'} (any of them) or {'position': (x, y, z)}"
+    """A target option: {"amplitude_deg", "direction_deg", "depth_m", "amplitude_bin_deg"} (any
+    subset) or {"position"}."""
+    shapes = f"{{{', '.join(map(repr, TARGET_KEYS))}}} (any of them) or {{'position': (x, y, z)}}"
     if not isinstance(spec, Mapping):
         raise TypeError(f"reset option 'target' must be a dict {shapes}, got {brief(spec)}")
     keys = set(spec)
@@ -126,7 +127,20 @@ def check_target_spec(spec) -> dict:
         out["direction_deg"] = check_real("target direction_deg", spec["direction_deg"])
     if "depth_m" in spec:
         out["depth_m"] = check_real("target depth_m", spec["depth_m"], *DEPTH_RANGE_M)
+    if "amplitude_bin_deg" in spec:
+        out["amplitude_bin_deg"] = _check_bin(spec["amplitude_bin_deg"])
     return out
+
+
+def _check_bin(value) -> tuple[float, float]:
+    allowed = "a pair (low, high) of degrees with 0 <= low < high"
+    if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ValueError(f"target amplitude_bin_deg must be {allowed}, got {brief(value)}")
+    lo = check_real("target amplitude_bin_deg low", value[0], 0.0, math.inf)
+    hi = check_real("target amplitude_bin_deg high", value[1], 0.0, math.inf)
+    if not lo < hi:
+        raise ValueError(f"target amplitude_bin_deg must be {allowed}, got {brief(value)}")
+    return lo, hi
 
 
 def check_box_action(action, space: spaces.Box) -> tuple[np.ndarray, bool]:

@@ -38,6 +38,7 @@ import numpy as np
 from dijit_gym.camera_model import angle_from_center
 from dijit_gym.envs import targets
 from dijit_gym.head import CAMERAS, simulation_access
+from dijit_gym.tasks.fixation import TargetOutsideBin
 
 # The paper's bins (envs/targets.py), with no target closer than 0.3 deg to the image centre.
 PAPER_BINS_DEG = ((0.3, targets.PAPER_BINS_DEG[0][1]),) + targets.PAPER_BINS_DEG[1:]
@@ -156,14 +157,19 @@ def place_target(env, start: str, target: dict, rng: np.random.Generator, config
     the last placed target is used: the records hold the amplitudes it really had.
     """
     target, retries, last, placed = dict(target), config.placement_retries, None, None
-    placed_options, reset_failed = None, False
+    placed_options, reset_failed, outside_bin = None, False, None
     for attempt in range(retries + 1):
+        options = {"start": start, "target": dict(target)}
         try:
-            options = {"start": start, "target": dict(target)}
+            if bin_index is not None and "position" not in target:
+                # the env refuses a target outside the bin before capturing and detecting it
+                options["target"]["amplitude_bin_deg"] = _bin_bounds(bin_index, config)
             obs, info = env.reset(options=options)
             placed, placed_options, reset_failed = (obs, info, dict(target)), options, False
             if bin_index is None or _in_bin(info, bin_index, config):
                 return placed
+        except TargetOutsideBin:  # placed, but outside the bin: kept in case no try fits it
+            outside_bin, reset_failed = {"start": start, "target": dict(target)}, True
         except ValueError as exc:  # no such position in view of both cameras
             last, reset_failed = exc, True
         if "position" in target:
@@ -175,6 +181,9 @@ def place_target(env, start: str, target: dict, rng: np.random.Generator, config
                 target["amplitude_deg"] = float(rng.uniform(*config.bins_deg[bin_index]))
         if attempt >= 2 * retries // 3:
             start = "home"
+    if placed is None and outside_bin is not None:  # no try fit the bin: the last placed target, as it is
+        obs, info = env.reset(options=outside_bin)
+        return obs, info, outside_bin["target"]
     if placed is not None:
         if reset_failed:  # the env needs a reset after the failed try: place the last fitting target again
             obs, info = env.reset(options=placed_options)
@@ -183,14 +192,20 @@ def place_target(env, start: str, target: dict, rng: np.random.Generator, config
     raise RuntimeError(f"could not place a target like {target} after {retries + 1} tries: {last}")
 
 
+def _bin_bounds(bin_index: int, config: ProtocolConfig) -> tuple[float, float]:
+    """The amplitude bin (deg) both eyes' targets must fall in; the top bin reaches to 20 deg at least."""
+    lo, hi = config.bins_deg[bin_index]
+    if bin_index == len(config.bins_deg) - 1:
+        hi = max(hi, 20.0)
+    return float(lo), float(hi)
+
+
 def _in_bin(info: dict, bin_index: int, config: ProtocolConfig) -> bool:
     """Both eyes' amplitudes (reset info) inside the bin; the top bin reaches to 20 deg at least."""
     amplitudes = info.get("amplitude_deg")
     if not isinstance(amplitudes, dict):
         return True  # an env that does not report them: take the target as placed
-    lo, hi = config.bins_deg[bin_index]
-    if bin_index == len(config.bins_deg) - 1:
-        hi = max(hi, 20.0)
+    lo, hi = _bin_bounds(bin_index, config)
     return all(lo <= float(a) < hi for a in amplitudes.values())
 
 

@@ -84,6 +84,8 @@ class FixationTask(Task):
     def reset(self, head: Head, rng: np.random.Generator, target: dict | None, start: str) -> tuple[str, dict, dict]:
         self._start = start
         self._place_target(head, rng, target)
+        if target and "amplitude_bin_deg" in target:
+            self._check_amplitude_bin(head, target["amplitude_bin_deg"])
         pixels = head.locate_target()
         self._amplitude = {cam: self._error_of(head, cam, pixels.get(cam))[0].total_deg for cam in CAMERAS}
         return self._start, pixels, {"amplitude_deg": dict(self._amplitude)}
@@ -159,6 +161,20 @@ class FixationTask(Task):
             f"the target region {self.targets.region_deg} deg"
         )
 
+    def _check_amplitude_bin(self, head: Head, bin_deg: tuple[float, float]) -> None:
+        """TargetOutsideBin unless each eye's true amplitude is in the bin, give or take
+        BIN_TOLERANCE_DEG; checked before the (costly) capture and detection. Without simulation
+        access (the real head: the person placed the marker) there is nothing to check."""
+        access = simulation_access(head)
+        if access is None:
+            return
+        lo, hi = bin_deg
+        for cam in CAMERAS:
+            pixel = access.head.project(cam, access.target_position)
+            amplitude = math.inf if pixel is None else angle_from_center(head.intrinsics(cam), pixel).total_deg
+            if not lo - BIN_TOLERANCE_DEG <= amplitude < hi + BIN_TOLERANCE_DEG:
+                raise TargetOutsideBin(f"the {cam} eye's amplitude {amplitude:.2f} deg is outside {lo:g}-{hi:g} deg")
+
     def _wait_for_target(self, head: Head) -> None:
         """A head without simulation access: wait until the person's marker is in both views."""
         for tick in range(max(1, int(self.target_wait_s * head.tick_hz))):
@@ -226,5 +242,13 @@ class FixationTask(Task):
                     return np.array(position)
         return None
 
+
+class TargetOutsideBin(ValueError):
+    """A reset's target landed outside its `amplitude_bin_deg` (the target was placed)."""
+
+
+# The protocol tests the detected amplitude against the bin after the reset; the true one checked
+# here differs from it by the detector's error (hundredths of a degree), far below this.
+BIN_TOLERANCE_DEG = 0.5
 
 SPEC = TaskSpec(name="fixation", task=FixationTask, env_name="Dijit/Fixation", paper_protocol=True)
