@@ -19,6 +19,9 @@ from pathlib import Path
 
 from agents.io import atomic_write_text
 
+# What the features agent sees, each scaled to order one by agents.wrappers.scale_features.
+FEATURE_KEYS = ("target_offset", "target_visible", "motors", "imu")
+
 FORMAT = "dijit-gym/ppo-agent"
 FORMAT_VERSION = 1
 AGENT_KINDS = ("features", "pixels")
@@ -129,6 +132,8 @@ class AgentConfig:
     agent: str = "features"
     task: str = "fixation"  # a registered task (dijit_gym.tasks); its newest env id is trained on
     history: int = 1  # features agent: how many of the latest observations it sees (1: the latest only)
+    # features agent: which of its features it sees (ablations leave some out, e.g. the IMUs)
+    observe: tuple[str, ...] = FEATURE_KEYS
     engine: str = "sb3"
     env_id: str | None = None  # a registered Dijit/* id; None: the fixation env (agents.envs.ENV_ID)
     total_timesteps: int = 300_000
@@ -173,6 +178,14 @@ class AgentConfig:
             self._check_rllib()
         _check_choice("vec_env", self.vec_env, VEC_ENVS)
         self.build_seeds = tuple(self.build_seeds)
+        self.observe = tuple(self.observe)
+        unknown = sorted(set(self.observe) - set(FEATURE_KEYS))
+        if unknown or not self.observe or len(set(self.observe)) != len(self.observe):
+            raise ValueError(
+                f"observe must name distinct features among {', '.join(FEATURE_KEYS)}, got {list(self.observe)}"
+            )
+        if self.agent != "features" and self.observe != FEATURE_KEYS:
+            raise ValueError("observe chooses the features agent's features; the pixels agent sees images and motors")
         self.image_size = tuple(int(x) for x in self.image_size)
         self.eval_trials = tuple(int(x) for x in self.eval_trials)
         self.env_kwargs = dict(self.env_kwargs)

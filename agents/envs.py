@@ -41,7 +41,7 @@ def make_env(
     if training and config.wide_amplitude_prob > 0:
         env = WideAmplitudes(env, config.wide_amplitude_prob)
     if config.agent == "features":
-        env = ScaledFeatures(env)
+        env = ScaledFeatures(env, config.observe)
         if config.history > 1:
             env = FeatureHistory(env, config.history)
     return env
@@ -65,7 +65,9 @@ def _env_fn(config: AgentConfig, build, rank: int, log_dir: str | None, env_kwar
 
 def norm_obs_keys(config: AgentConfig) -> list[str]:
     """What VecNormalize scales: the features (not the visibility flags), or the motors beside images."""
-    return list(FEATURE_NORM_KEYS) if config.agent == "features" else ["motors"]
+    if config.agent == "features":
+        return [k for k in FEATURE_NORM_KEYS if k in config.observe]
+    return ["motors"]
 
 
 def make_vec_env(config: AgentConfig, log_dir: str | None = None):

@@ -57,7 +57,7 @@ def agent_view(config: AgentConfig, observation: dict) -> dict:
     its eye images and motors."""
     obs = {k: np.asarray(v) for k, v in observation.items()}
     if config.agent == "features":
-        return scale_features(obs, config.image_size)
+        return scale_features(obs, config.image_size, config.observe)
     return {k: obs[k] for k in ("left", "right", "motors")}
 
 
@@ -145,10 +145,7 @@ def load_policy(path: str | os.PathLike, env=None, *, device: str = "cpu") -> Tr
         model = PPO.load(files["model"], device=device, custom_objects=custom)
     except (AssertionError, KeyError, ValueError, RuntimeError, pickle.UnpicklingError) as exc:
         raise AgentFileError(f"{files['model']} could not be loaded as a PPO model: {exc}") from None
-    expected_keys = {
-        "features": {"target_offset", "target_visible", "motors", "imu"},
-        "pixels": {"left", "right", "motors"},
-    }[config.agent]
+    expected_keys = set(config.observe) if config.agent == "features" else {"left", "right", "motors"}
     model_keys = set(getattr(model.observation_space, "spaces", {}))
     if model_keys != expected_keys:
         raise AgentFileError(

@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from agents.config import FEATURE_KEYS
 from dijit_gym.camera_model import CameraIntrinsics
 from dijit_gym.evaluation.protocol import ProtocolConfig, place_target
 from dijit_gym.head import MOTOR_HI, MOTOR_LO
@@ -17,7 +18,6 @@ from dijit_gym.head import MOTOR_HI, MOTOR_LO
 # Scaled offsets reach +/-1 at the horizontal image edge (half the ~40 deg field of view).
 HALF_FOV_TAN = float(np.tan(np.radians(20.0)))
 IMU_SCALE_DEG = 45.0
-FEATURE_KEYS = ("target_offset", "target_visible", "motors", "imu")
 FEATURE_NORM_KEYS = ("target_offset", "motors", "imu")  # target_visible is a flag: left as it is
 
 
@@ -28,18 +28,19 @@ def motor_scale() -> tuple[np.ndarray, np.ndarray]:
     return centre, half
 
 
-def scale_features(obs: dict, image_size: tuple[int, int]) -> dict:
+def scale_features(obs: dict, image_size: tuple[int, int], keys: tuple[str, ...] = FEATURE_KEYS) -> dict:
     """Raw features (pixels, servo degrees, IMU degrees) -> numbers of order one.
 
     target_offset: (target pixel - image centre) / fx / tan(20 deg), per eye, the tangent of the
     target's angle off the nominal optical axis, as the paper takes the image centre for the
     principal point; motors: over each motor's range; imu: deg / 45. Works on batches too.
+    `keys`: the features to keep (FEATURE_KEYS: all).
     """
     k = CameraIntrinsics.from_sensor(*image_size)
     centre = np.array(k.center, dtype=np.float32)
     focal = np.array([k.fx, k.fy], dtype=np.float32)
     m_centre, m_half = motor_scale()
-    return {
+    scaled = {
         "target_offset": ((np.asarray(obs["target_px"], np.float32) - centre) / focal / HALF_FOV_TAN).astype(
             np.float32
         ),
@@ -47,32 +48,33 @@ def scale_features(obs: dict, image_size: tuple[int, int]) -> dict:
         "motors": ((np.asarray(obs["motors"], np.float32) - m_centre) / m_half).astype(np.float32),
         "imu": (np.asarray(obs["imu"], np.float32) / IMU_SCALE_DEG).astype(np.float32),
     }
+    return {key: scaled[key] for key in keys}
 
 
-def scaled_feature_space() -> spaces.Dict:
+def scaled_feature_space(keys: tuple[str, ...] = FEATURE_KEYS) -> spaces.Dict:
     big = 5.0  # offsets of a target up to a whole image outside the view, as the env may report
-    return spaces.Dict(
-        {
-            "target_offset": spaces.Box(-big, big, (2, 2), np.float32),
-            "target_visible": spaces.Box(0.0, 1.0, (2,), np.float32),
-            "motors": spaces.Box(-1.0, 1.0, (9,), np.float32),
-            "imu": spaces.Box(-4.0, 4.0, (2, 3), np.float32),
-        }
-    )
+    boxes = {
+        "target_offset": spaces.Box(-big, big, (2, 2), np.float32),
+        "target_visible": spaces.Box(0.0, 1.0, (2,), np.float32),
+        "motors": spaces.Box(-1.0, 1.0, (9,), np.float32),
+        "imu": spaces.Box(-4.0, 4.0, (2, 3), np.float32),
+    }
+    return spaces.Dict({key: boxes[key] for key in keys})
 
 
 class ScaledFeatures(gym.ObservationWrapper):
     """The features agent's view: `scale_features` of a features-mode `Dijit/Fixation-v1`."""
 
-    def __init__(self, env: gym.Env):
+    def __init__(self, env: gym.Env, keys: tuple[str, ...] = FEATURE_KEYS):
         super().__init__(env)
         if set(env.observation_space.spaces) != {"target_px", "target_visible", "motors", "imu"}:
             raise ValueError("ScaledFeatures needs obs_mode='features'")
         self.image_size = tuple(env.unwrapped.head.image_size)
-        self.observation_space = scaled_feature_space()
+        self.keys = tuple(keys)
+        self.observation_space = scaled_feature_space(self.keys)
 
     def observation(self, observation):
-        return scale_features(observation, self.image_size)
+        return scale_features(observation, self.image_size, self.keys)
 
 
 class HistoryStack:

@@ -1,6 +1,7 @@
 """PPO agents with tiny budgets: training runs, saved agents load and act the same, the harness
 scores them, and bad agent files fail with errors that say what was expected."""
 
+import dataclasses
 import json
 import zipfile
 
@@ -345,3 +346,34 @@ def test_train_refuses_compare_builds_for_pursuit_before_training(tmp_path, caps
     assert main(["train", "--task", "pursuit", "--compare-builds", "0", "--out", str(tmp_path / "r")]) == 2
     assert "dijit evaluate --task pursuit" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def test_an_agent_that_does_not_observe_its_imus_trains_and_is_scored_without_them(tmp_path):
+    """`observe` drops a feature everywhere the agent sees: the model's inputs, VecNormalize, predict()."""
+    from agents.train import train
+    from dijit_gym.evaluation.evaluate import evaluate
+    from dijit_gym.evaluation.protocol import ProtocolConfig
+
+    config = dataclasses.replace(tiny(preset("features")), observe=("target_offset", "target_visible", "motors"))
+    train(config, tmp_path / "agent", progress_bar=False, tensorboard=False)
+    policy = load_policy(tmp_path / "agent")
+    assert set(policy.model.observation_space.spaces) == {"target_offset", "target_visible", "motors"}
+    env = _env()
+    try:
+        obs = _observations(env, n=1)[0]
+        moved = dict(obs, imu=obs["imu"] + 30.0)  # what it does not observe cannot change its action
+        np.testing.assert_array_equal(policy.predict(obs)[0], policy.predict(moved)[0])
+        assert not np.array_equal(policy.predict(obs)[0], policy.predict(dict(obs, motors=obs["motors"] + 30))[0])
+    finally:
+        env.close()
+    protocol = ProtocolConfig(n_home=2, n_previous=1, repeat_positions=0, repeats=0, detector="projection")
+    report, _ = evaluate(f"ppo:{tmp_path / 'agent'}", build=0, out_dir=tmp_path / "r", config=protocol, progress=False)
+    assert report["trials"] == 3
+
+
+@pytest.mark.parametrize("observe", [(), ("imu", "imu"), ("target_px",)])
+def test_observe_names_distinct_known_features(observe):
+    with pytest.raises(ValueError, match="observe must name distinct features among target_offset"):
+        AgentConfig(observe=observe)
+    with pytest.raises(ValueError, match="the pixels agent sees images"):
+        AgentConfig(agent="pixels", observe=("motors",))

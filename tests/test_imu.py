@@ -153,3 +153,17 @@ def test_bad_inputs_are_rejected():
     imu.read([1.0, 0.0, 0.0, 0.0], 1.0)
     with pytest.raises(ValueError, match="backwards"):
         imu.read([1.0, 0.0, 0.0, 0.0], 0.5)
+
+
+@pytest.mark.parametrize("white_deg", [0.01, 1.0])
+def test_the_simulated_heads_imu_noise_is_the_one_asked_for(white_deg):
+    """SimHead(imu_white_noise_deg=...) reaches both IMUs: their tick-to-tick jitter at rest scales with it."""
+    from dijit_gym.sim import SimHead
+
+    with SimHead(0, image_size=(64, 48), imu_white_noise_deg=white_deg) as head:
+        head.reset()
+        reads = np.array([head.tick().imu_euler_deg for _ in range(240)])
+    for eye in range(2):
+        series = reads[:, eye]
+        jitter = np.diff(series, axis=0).std(axis=0) / np.sqrt(2)
+        assert np.all(jitter > 0.3 * white_deg) and np.all(jitter < 3 * white_deg), (eye, jitter)

@@ -29,7 +29,7 @@ from dijit_gym.head import (
 )
 from dijit_gym.sim.build import BuildParams, make_build
 from dijit_gym.sim.eye_geometry import OPENCV_FROM_MUJOCO_CAM, eye_intrinsics
-from dijit_gym.sim.imu import ImuModel
+from dijit_gym.sim.imu import WHITE_NOISE_DEG, ImuModel
 from dijit_gym.sim.lens import LensMaps
 from dijit_gym.sim.linkage import HeadLinkage, ServoPlay
 from dijit_gym.sim.model import ModelIndex, load_model
@@ -54,6 +54,8 @@ class SimHead(Head):
 
     build: "nominal" (the ideal head), a build seed (one realistic unit), or BuildParams.
     seed: the noise stream (IMU, sensor, detector), independent of the build.
+    imu_white_noise_deg: each IMU's white noise per reading (an estimate; raised, it asks how much
+        an agent leans on its IMUs).
     target_detector: "projection" reports the target's true image position plus detector noise
         (fast, no rendering); "aruco" renders and detects the marker with OpenCV, as the paper.
     defocus: "auto" renders depth for the thin-lens blur only where blur can exceed a pixel.
@@ -68,6 +70,7 @@ class SimHead(Head):
         seed: int | None = 0,
         *,
         imu_noise: bool = True,
+        imu_white_noise_deg: float = WHITE_NOISE_DEG,
         sensor_noise: bool = True,
         detection_noise_px: float = 0.1,
         target_detector: str = "projection",
@@ -84,6 +87,8 @@ class SimHead(Head):
             raise ValueError(f"right_eye_delay_s must be in [0, 1], got {right_eye_delay_s!r}")
         if not detection_noise_px >= 0:
             raise ValueError(f"detection_noise_px must be >= 0, got {detection_noise_px!r}")
+        if not 0 <= imu_white_noise_deg < 90:
+            raise ValueError(f"imu_white_noise_deg must be in [0, 90), got {imu_white_noise_deg!r}")
         self.build = make_build(build)
         self._size = (width, height)
         self.model = load_model(self.build, self._size)
@@ -136,6 +141,7 @@ class SimHead(Head):
         self._loop = make_tick_loop(self._bank, joints, tick_loop)
         self._imu_body = dict(self.index.imu_bodies)
         self._imu_noise, self._sensor_noise = imu_noise, sensor_noise
+        self._imu_white_noise_deg = float(imu_white_noise_deg)
         self._detection_noise_px = float(detection_noise_px)
         self._target_detector = target_detector
         self._defocus = defocus
@@ -166,7 +172,7 @@ class SimHead(Head):
         self._applied = start.copy()
         self._pending: list[tuple[int, np.ndarray, np.ndarray]] = []
         self._tick = 0
-        self._imus = {cam: ImuModel(self.rng, noise=self._imu_noise) for cam in CAMERAS}
+        self._imus = {cam: ImuModel(self.rng, noise=self._imu_noise, white_noise_deg=self._imu_white_noise_deg) for cam in CAMERAS}
         self.scene.hide_target()
         self.scene.show_board(False)
         self._update_head_joints()
