@@ -9,6 +9,9 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
 - training_bench: `benchmarks/bench_training.py` (PPO training rate beside the env's own).
 - ppo: the features PPO agent at the demo's scale (100k saccades, build 0) for three training
   seeds, scored on build 0 and the held-out builds: mean and spread over seeds.
+- ablations: what the features agent's lead comes from: the ppo section's run (seed 0) retrained
+  with one thing changed (its IMUs' white noise raised a hundredfold, its IMUs hidden), scored on
+  build 0 as the ppo section scores it.
 - demo: the wall time of `dijit demo` (set-up excluded) and of its parts.
 - hardware_link: the README's hardware example as written: `dijit emulator --build 3` in its own
   process, then `dijit calibrate` and `dijit evaluate --backend hardware --cameras twin` over its pty.
@@ -99,6 +102,9 @@ BANDS = {
     "ppo.build0.*.corrective_mean_deg": (0.45, 0.75),
     "ppo.held_out.*.*.primary_mean_deg": (1.5, 5.0),
     "ppo.train_wall_s_mean": (60, 1200),
+    "ablations.*.*.primary_mean_deg": (0.5, 1.6),
+    "ablations.*.*.corrective_mean_deg": (0.4, 1.4),
+    "ablations.*.train_wall_s": (60, 1800),
     "demo.total_s": (60, 1500),
     "hardware_link.calibrate_s": (5, 300),
     "hardware_link.evaluate_s": (20, 900),
@@ -293,6 +299,58 @@ def ppo(work: Path) -> dict:
     }
 
 
+# name -> (what changes in the agent's config, the head kwargs of its training and scoring env)
+ABLATIONS = {
+    "imu_noise_x100": ({}, {"imu_white_noise_deg": 1.0}),  # the estimate is 0.01 deg (dijit_gym/sim/imu.py)
+    "imu_hidden": ({"observe": ("target_offset", "target_visible", "motors")}, {}),
+}
+
+
+def ablations(work: Path) -> dict:
+    import dataclasses
+
+    import agents
+    from agents.compare import agent_env_kwargs
+    from dijit_gym.evaluation.evaluate import evaluate
+
+    out = {}
+    for name, (changes, head_kwargs) in ABLATIONS.items():
+        base = agents.preset("features")
+        env_kwargs = {**base.env_kwargs, **({"head_kwargs": head_kwargs} if head_kwargs else {})}
+        config = dataclasses.replace(
+            base,
+            build_seeds=(0,),
+            total_timesteps=PPO_TIMESTEPS,
+            seed=0,
+            eval_freq=0,
+            checkpoint_freq=0,
+            env_kwargs=env_kwargs,
+            **changes,
+        )
+        run_dir = work / f"ablation_{name}"
+        summary = agents.train(config, run_dir, progress_bar=False, tensorboard=False)
+        scoring = {**agent_env_kwargs(config), **({"head_kwargs": dict(head_kwargs)} if head_kwargs else {})}
+        report, _ = evaluate(
+            f"ppo:{run_dir}",
+            build=0,
+            out_dir=work / f"ablation_{name}_report",
+            config=_protocol(),
+            env_kwargs=scoring,
+            progress=False,
+        )
+        eyes = report["eyes"]
+        out[name] = {
+            "train_wall_s": summary["train_wall_s"],
+            **{
+                cam: {f"{s}_mean_deg": round(float(eyes[cam][s]["mean_deg"]), 6) for s in ("primary", "corrective")}
+                for cam in EYES
+            },
+        }
+    out["reference"] = "ppo.per_seed.0: the same config and seed with every feature and the default IMU"
+    out["command"] = "python benchmarks/figures.py --only ablations  (each: 100k saccades, seed 0, build 0)"
+    return out
+
+
 def demo(work: Path) -> dict:
     t0 = time.perf_counter()
     run = subprocess.run(
@@ -383,6 +441,7 @@ SECTIONS = {
     "calibration_bench": calibration_bench,
     "training_bench": training_bench,
     "ppo": ppo,
+    "ablations": ablations,
     "demo": demo,
     "hardware_link": hardware_link,
     "line_noise": line_noise,
