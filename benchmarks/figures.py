@@ -543,6 +543,31 @@ def ppo_table(f: dict, controller: dict) -> str:
     )
 
 
+ABLATION_LABELS = {
+    "imu_noise_x100": "its IMUs' white noise raised a hundredfold (1 deg per reading), in training and scoring",
+    "imu_hidden": "its IMUs hidden (`observe` without `imu`)",
+}
+
+
+def ablation_table(f: dict, ppo_f: dict, controller: dict) -> str:
+    seed0 = ppo_f["per_seed"]["0"]["0"]
+    homography = controller["homography"]["0"]
+    rows = [
+        "| features agent, build 0, 100k saccades, seed 0 | primary | after corrective |",
+        "|---|---|---|",
+        f"| as trained (the ppo section's seed 0) | {_pair(seed0, 'primary')} | {_pair(seed0, 'corrective')} |",
+    ]
+    rows += [
+        f"| {label} | {_pair(f[name], 'primary_mean_deg')} | {_pair(f[name], 'corrective_mean_deg')} |"
+        for name, label in ABLATION_LABELS.items()
+    ]
+    rows.append(
+        f"| homography controller, calibrated (controller table) | {_pair(homography, 'primary_mean_deg')} "
+        f"| {_pair(homography, 'corrective_mean_deg')} |"
+    )
+    return "\n".join(rows)
+
+
 def bench_table(f: dict) -> str:
     t = f["targets"]
     goals = {
@@ -628,6 +653,8 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     ]
     readme["hardware link"] = hardware_link_text(figures["hardware_link"])
     agents_md = {"ppo seeds": seeds, "training bench": "\n".join(rows)}
+    if "ablations" in figures:
+        agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, figures["controller"])
     hardware_md = {"line noise table": line_noise_table(figures["line_noise"])}
     return (
         {name: ("README.md", text) for name, text in readme.items()}
