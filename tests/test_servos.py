@@ -7,7 +7,7 @@ import pytest
 from conftest import motor_vector
 from dijit_gym.head import MOTOR_INDEX, validate_motor_values
 from dijit_gym.sim import SimHead
-from dijit_gym.sim.servo import SERVOS, pulse_quantised_deg
+from dijit_gym.sim.servo import SERVOS, TRACK_GRID_DEG, pulse_quantised_deg, track_reading_error
 
 LEFT_PAN = MOTOR_INDEX["left_pan"]
 
@@ -138,3 +138,22 @@ def test_imus_follow_the_camera_frames(nominal_head):
     assert state.imu_euler_deg[0, 2] - yaw0[0] == pytest.approx(15, abs=0.4)
     assert state.imu_euler_deg[1, 1] == pytest.approx(10, abs=0.4)  # tilting down = pitch up
     assert state.imu_time_s == pytest.approx(state.tick / 60)
+
+
+def test_track_reading_error_is_np_interp_bit_for_bit():
+    """The one-pass interpolation must give np.interp's bits for every row: off-grid angles,
+    whole degrees, the grid's ends, beyond them, and a hair below a node."""
+    rng = np.random.default_rng(3)
+    table = rng.normal(0.0, 1e-3, (9, TRACK_GRID_DEG.size))
+    for _ in range(300):
+        deg = np.concatenate(
+            [
+                rng.uniform(-130.0, 130.0, 4),
+                rng.integers(-101, 102, 3).astype(float),
+                np.nextafter(rng.integers(-100, 101, 2).astype(float), 0.0),
+            ]
+        )
+        angle = np.radians(deg)
+        clipped = np.clip(np.degrees(angle), TRACK_GRID_DEG[0], TRACK_GRID_DEG[-1])
+        expected = np.array([np.interp(d, TRACK_GRID_DEG, row) for d, row in zip(clipped, table)])
+        assert np.array_equal(track_reading_error(table, angle).view(np.int64), expected.view(np.int64))

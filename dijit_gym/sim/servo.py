@@ -108,9 +108,18 @@ TRACK_GRID_DEG = np.arange(-100.0, 101.0)  # where a potentiometer track's error
 
 
 def track_reading_error(table: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
-    """Each servo's track error (rad) at its angle, linear between the tabulated degrees."""
+    """Each servo's track error (rad) at its angle, linear between the tabulated degrees.
+
+    `np.interp` of each row, bit for bit, in one pass over all rows: on this grid of whole degrees
+    the segment is floor(deg), its slope the rise over a run of exactly 1 (tests/test_servos.py)."""
     deg = np.clip(np.degrees(angle_rad), TRACK_GRID_DEG[0], TRACK_GRID_DEG[-1])
-    return np.array([np.interp(d, TRACK_GRID_DEG, row) for d, row in zip(deg, table, strict=True)])
+    left = np.floor(deg)
+    j = (left - TRACK_GRID_DEG[0]).astype(np.intp)
+    rows = np.arange(len(j))
+    y0 = table[rows, j]
+    slope = table[rows, np.minimum(j + 1, TRACK_GRID_DEG.size - 1)] - y0
+    # As np.interp: a point on a grid node takes the node's value, others the segment's line.
+    return np.where(deg == left, y0, slope * (deg - left) + y0)
 
 
 class ServoElectronics:
