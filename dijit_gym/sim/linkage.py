@@ -96,6 +96,8 @@ class ServoPlay:
         self.base_hi = np.where(self.preload < 0, half + self.preload * self.width, half)
         self.lo, self.hi = self.base_lo.copy(), self.base_hi.copy()
         self.next_lo, self.next_hi = self.lo.copy(), self.hi.copy()
+        self._base_lo, self._base_hi = self.base_lo.tolist(), self.base_hi.tolist()  # for plan()
+        self._overtravel = self.overtravel.tolist()
 
     def reset(self) -> None:
         """At rest, no move made yet: the base edges."""
@@ -104,18 +106,18 @@ class ServoPlay:
 
     def plan(self, old_pulse: np.ndarray, new_pulse: np.ndarray) -> None:
         """Edges for a move from `old_pulse` to `new_pulse` into `next_lo`, `next_hi`: a servo that
-        moves has its pushing edge advanced by overtravel * |move| (within the gap); others keep theirs."""
-        self.next_lo[:], self.next_hi[:] = self.lo, self.hi
-        move = new_pulse - old_pulse
-        moved = move != 0
-        if not moved.any():
-            return
-        throw = np.minimum(self.overtravel * np.abs(move), self.base_hi - self.base_lo)
-        thrown = moved & (throw > 0)
-        np.copyto(self.next_lo, self.base_lo, where=moved)
-        np.copyto(self.next_hi, self.base_hi, where=moved)
-        np.copyto(self.next_lo, self.base_lo + throw, where=thrown & (move > 0))
-        np.copyto(self.next_hi, self.base_hi - throw, where=thrown & (move < 0))
+        moves has its pushing edge advanced by overtravel * |move| (within the gap); others keep
+        theirs. (Per servo in plain floats: nine servos cost less so than numpy's per-call overhead.)"""
+        lo, hi = self.lo.tolist(), self.hi.tolist()
+        for i, (old, new) in enumerate(zip(old_pulse.tolist(), new_pulse.tolist())):
+            move = new - old
+            if move == 0:
+                continue
+            base_lo, base_hi = self._base_lo[i], self._base_hi[i]
+            throw = min(self._overtravel[i] * abs(move), base_hi - base_lo)
+            lo[i] = base_lo + throw if throw > 0 and move > 0 else base_lo
+            hi[i] = base_hi - throw if throw > 0 and move < 0 else base_hi
+        self.next_lo[:], self.next_hi[:] = lo, hi
 
     def commit(self) -> None:
         """The planned edges take effect now."""

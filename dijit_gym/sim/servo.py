@@ -16,6 +16,7 @@ from these no-load speeds too.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -108,18 +109,25 @@ TRACK_GRID_DEG = np.arange(-100.0, 101.0)  # where a potentiometer track's error
 
 
 def track_reading_error(table: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
-    """Each servo's track error (rad) at its angle, linear between the tabulated degrees.
+    """Each servo's track error (rad) at its angle, linear between the tabulated degrees."""
+    rows = np.asarray(table, dtype=np.float64).tolist()
+    return np.array([_track_error_at(row, a) for row, a in zip(rows, np.asarray(angle_rad).tolist(), strict=True)])
 
-    `np.interp` of each row, bit for bit, in one pass over all rows: on this grid of whole degrees
-    the segment is floor(deg), its slope the rise over a run of exactly 1 (tests/test_servos.py)."""
-    deg = np.clip(np.degrees(angle_rad), TRACK_GRID_DEG[0], TRACK_GRID_DEG[-1])
-    left = np.floor(deg)
-    j = (left - TRACK_GRID_DEG[0]).astype(np.intp)
-    rows = np.arange(len(j))
-    y0 = table[rows, j]
-    slope = table[rows, np.minimum(j + 1, TRACK_GRID_DEG.size - 1)] - y0
-    # As np.interp: a point on a grid node takes the node's value, others the segment's line.
-    return np.where(deg == left, y0, slope * (deg - left) + y0)
+
+def _track_error_at(row: list[float], angle_rad: float) -> float:
+    """One track's error at one angle: `np.interp` over TRACK_GRID_DEG bit for bit, in plain floats
+    (it runs for every servo of every new pulse). On this grid of whole degrees the segment is
+    floor(deg) and its run exactly 1 (tests/test_servos.py checks the bits)."""
+    deg = min(max(math.degrees(angle_rad), _TRACK_LO), _TRACK_HI)
+    left = math.floor(deg)
+    j = left - _TRACK_LO_INT
+    if deg == left:  # on a node (the grid's ends included): its value, as np.interp
+        return row[j]
+    return (row[j + 1] - row[j]) * (deg - left) + row[j]
+
+
+_TRACK_LO, _TRACK_HI = float(TRACK_GRID_DEG[0]), float(TRACK_GRID_DEG[-1])
+_TRACK_LO_INT = int(TRACK_GRID_DEG[0])
 
 
 class ServoElectronics:
@@ -154,6 +162,11 @@ class ServoElectronics:
         self.play = play if play is not None else ServoPlay(np.zeros_like(self.half_band))
         self.repeatability = np.array(repeatability, dtype=np.float64)
         self.limit = self.half_band + 1e-12
+        # The load effects as plain floats for plan_pulse, None where a build has none (then
+        # they are skipped, so that builds without them keep their bits).
+        self._overshoot = self.overshoot.tolist() if self.overshoot.any() else None
+        self._breakaway = self.breakaway.tolist() if self.breakaway.any() else None
+        self._track_rows = None if self.track_error is None else self.track_error.astype(np.float64).tolist()
         self.pulse = np.zeros_like(self.half_band)
         self.pot_error = np.zeros_like(self.half_band)
         self.drive_target = np.zeros_like(self.half_band)
@@ -175,19 +188,30 @@ class ServoElectronics:
     def plan_pulse(self, pulse_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(pulse, potentiometer error) that `set_pulse` would give, drawing the new errors now
         but leaving the servos as they are (for a command on its way). The play's edges for this
-        move are planned too (`play.next_lo`, `play.next_hi`)."""
+        move are planned too (`play.next_lo`, `play.next_hi`).
+
+        Per servo in plain floats (nine servos: far cheaper than numpy's per-call overhead), the
+        same IEEE operations in the same order as the array form they replaced."""
         self.play.plan(self.pulse, pulse_target)
-        new = pulse_target != self.pulse
-        pot_error = self.pot_error.copy()
-        if new.any():
-            draw = self.rng.normal(0.0, 1.0, new.size) * self.repeatability
-            if self.overshoot.any():  # (only then, so that builds without it keep their bits)
-                draw = draw - self.overshoot * (pulse_target - self.pulse)
-            if self.track_error is not None:
-                draw = draw + track_reading_error(self.track_error, pulse_target)
-            if self.breakaway.any():
+        target, pulse = pulse_target.tolist(), self.pulse.tolist()
+        if target == pulse:
+            return pulse_target, self.pot_error.copy()
+        pot = self.pot_error.tolist()
+        # One draw for every servo whenever any target changed (the stream depends on it).
+        draw = (self.rng.normal(0.0, 1.0, len(target)) * self.repeatability).tolist()
+        overshoot, breakaway, track = self._overshoot, self._breakaway, self._track_rows
+        for i, (t, p) in enumerate(zip(target, pulse)):
+            if t == p:
+                continue  # no new pulse: the old potentiometer error stays
+            d = draw[i]
+            if overshoot is not None:
+                d = d - overshoot[i] * (t - p)
+            if track is not None:
+                d = d + _track_error_at(track[i], t)
+            if breakaway is not None:
                 # Too small a change of target to start: the servo keeps driving to where it was.
-                stuck = np.abs((pulse_target - draw) - (self.pulse - self.pot_error)) <= self.breakaway
-                draw = np.where(stuck, pulse_target - (self.pulse - self.pot_error), draw)
-            np.copyto(pot_error, draw, where=new)
-        return pulse_target, pot_error
+                resting = p - pot[i]
+                if abs((t - d) - resting) <= breakaway[i]:
+                    d = t - resting
+            pot[i] = d
+        return pulse_target, np.array(pot)
