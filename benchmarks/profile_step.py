@@ -25,7 +25,7 @@ MODES = ("features", "pixels")
 
 def components() -> list[tuple[str, object, str]]:
     """(label, owner, attribute) of every timed function."""
-    from dijit_gym.envs import dijit_env, observations
+    from dijit_gym.envs import actions, dijit_env, observations
     from dijit_gym.sim import imu, lens, optics, render, servo, sim_head, tick_loop
     from dijit_gym.tasks import fixation
 
@@ -41,6 +41,13 @@ def components() -> list[tuple[str, object, str]]:
         ("scoring and info", fixation.FixationTask, "score"),
         ("ground truth", dijit_env.DijitEnv, "_ground_truth"),
         ("observation dict", observations, "build"),
+        ("head state (time, commands)", sim_head.SimHead, "_read_state"),
+        ("motor command (validate, queue)", sim_head.SimHead, "send_motor_command"),
+        ("due commands (pulses)", sim_head.SimHead, "_apply_due_commands"),
+        ("settle (tick loop calls)", sim_head.SimHead, "settle"),
+        ("action (check, map to motors)", actions.MotorActionMapping, "to_motor_values"),
+        ("env step (glue)", dijit_env.DijitEnv, "step"),
+        ("env reset (glue)", dijit_env.DijitEnv, "reset"),
         ("render (GL pass and read-back)", render.BinocularRenderer, "render"),
         ("lens remap", lens.LensMaps, "apply"),
         ("sensor model", optics.SensorModel, "apply"),
@@ -116,7 +123,8 @@ def profile(mode: str, steps: int, seed: int = 0) -> dict:
         for label, s in timers.seconds.most_common()
     ]
     other = total - sum(timers.seconds.values())
-    rows.append({"component": "other (wrappers, env glue)", "us_per_step": 1e6 * other / steps, "share": other / total})
+    label = "other (Gymnasium wrappers, task glue, the loop)"
+    rows.append({"component": label, "us_per_step": 1e6 * other / steps, "share": other / total})
     return {"mode": mode, "steps": steps, "us_per_step": 1e6 * total / steps, "components": rows}
 
 

@@ -8,6 +8,7 @@ around the current command (a saccade amplitude). Either way the result is round
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -17,6 +18,7 @@ from dijit_gym.head import MOTOR_HI, MOTOR_LO, MOTOR_NAMES
 ACTION_MODES = ("absolute", "relative")
 # A relative step wider than the widest motor's whole travel means nothing.
 MAX_DELTA_LIMIT_DEG = float(np.max(MOTOR_HI - MOTOR_LO))
+_LO, _HI = MOTOR_LO.astype(float).tolist(), MOTOR_HI.astype(float).tolist()
 
 
 def check_max_delta_deg(value) -> float:
@@ -55,14 +57,17 @@ class MotorActionMapping:
         """Action (already validated, in [-1, 1]) -> full 9-motor integer command.
 
         Clipped to the motor limits before the conversion to integers (a huge float would wrap);
-        a NaN or infinite target raises ValueError instead of reaching the motors."""
-        target = self._centre(current) + self._scale * np.asarray(action, dtype=np.float64)
-        if not np.all(np.isfinite(target)):
-            raise ValueError(f"non-finite motor targets {target.tolist()}; actions must be finite numbers")
-        idx = self._idx
-        out = np.array(current, dtype=np.int64)
-        out[idx] = np.rint(np.minimum(np.maximum(target, MOTOR_LO[idx]), MOTOR_HI[idx]))
-        return out
+        a NaN or infinite target raises ValueError instead of reaching the motors. (Plain floats,
+        as numpy would compute them: round() rounds half to even, as np.rint.)"""
+        out = np.asarray(current).tolist()
+        centre = self._range_centre.tolist() if self.mode == "absolute" else [float(out[i]) for i in self.motors]
+        scale = self._scale.tolist()
+        target = [c + k * a for c, k, a in zip(centre, scale, np.asarray(action, dtype=np.float64).tolist())]
+        if not all(math.isfinite(t) for t in target):
+            raise ValueError(f"non-finite motor targets {target}; actions must be finite numbers")
+        for i, t in zip(self.motors, target):
+            out[i] = round(min(max(t, _LO[i]), _HI[i]))
+        return np.array(out, dtype=np.int64)
 
     def to_action(self, values: np.ndarray, current: np.ndarray) -> np.ndarray:
         """The action that commands `values` (9 motors), clipped to [-1, 1]."""

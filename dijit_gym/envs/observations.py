@@ -33,17 +33,17 @@ def build(mode: str, head: Head, pixels: dict, images: dict | None) -> dict:
     obs = {"motors": state.motor_command.astype(np.float32)}
     if mode in ("features", "both"):
         width, height = head.image_size
-        px = np.empty((2, 2), np.float32)
-        seen = np.zeros(2, np.float32)
-        for i, cam in enumerate(CAMERAS):
+        px, seen = [], []
+        for cam in CAMERAS:
             p = pixels.get(cam)
             if p is None:
-                px[i] = ((width - 1) / 2, (height - 1) / 2)
+                px.append(((width - 1) / 2, (height - 1) / 2))
             else:
-                px[i] = min(max(p[0], -width), 2 * width), min(max(p[1], -height), 2 * height)
-                seen[i] = 1.0
-        obs["target_px"] = px
-        obs["target_visible"] = seen
+                u, v = p.tolist() if isinstance(p, np.ndarray) else p
+                px.append((min(max(u, -width), 2 * width), min(max(v, -height), 2 * height)))
+            seen.append(0.0 if p is None else 1.0)
+        obs["target_px"] = np.array(px, np.float32)
+        obs["target_visible"] = np.array(seen, np.float32)
         obs["imu"] = np.minimum(np.maximum(state.imu_euler_deg, -180), 180).astype(np.float32)
     if images is not None:
         for cam in CAMERAS:
