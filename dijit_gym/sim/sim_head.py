@@ -308,7 +308,7 @@ class SimHead(Head):
             return out
         target, (nx, ny, nz) = self.scene.target_position.tolist(), self.scene.target_normal.tolist()
         for cam in CAMERAS:
-            pixel = self._pixel(cam, target)
+            pixel = self.project_floats(cam, target)
             cx, cy, cz = self._pose_lists[cam][1]
             # The marker is found only from its printed side.
             if pixel is not None and nx * (cx - target[0]) + ny * (cy - target[1]) + nz * (cz - target[2]) > 0:
@@ -349,9 +349,9 @@ class SimHead(Head):
             self._pose_lists = {cam: (rot.tolist(), centre.tolist()) for cam, (rot, centre) in self._poses.items()}
         return self._poses[camera]
 
-    def _pixel(self, camera: str, point: list[float]) -> tuple[float, float] | None:
-        """`project` in plain floats, through the lens (it runs for every target candidate and
-        detection)."""
+    def project_floats(self, camera: str, point) -> tuple[float, float] | None:
+        """`project` in plain floats, through the lens, without checks (it runs for every target
+        candidate and detection): `camera` "left" or "right", `point` three floats."""
         self._pose(camera)
         rot, (cx, cy, cz) = self._pose_lists[camera]
         dx, dy, dz = point[0] - cx, point[1] - cy, point[2] - cz
@@ -373,7 +373,7 @@ class SimHead(Head):
 
     def project(self, camera: str, point_world) -> np.ndarray | None:
         """True pixel of a world point in `camera`, or None when it is behind the camera."""
-        pixel = self._pixel(check_camera(camera), np.asarray(point_world, dtype=np.float64).tolist())
+        pixel = self.project_floats(check_camera(camera), np.asarray(point_world, dtype=np.float64).tolist())
         return None if pixel is None else np.array(pixel)
 
     def ground_truth(self, cameras: bool = True) -> dict:

@@ -191,9 +191,14 @@ class FixationTask(Task):
         amp_lo = max(0.0, lo - 3.0)
         depth_lo, depth_hi = self.targets.depth_m
         region_pan, region_tilt = self.targets.region_deg
-        (rot_l, centre_l), (rot_r, centre_r) = sim.camera_pose("left"), sim.camera_pose("right")
-        basis = gaze_basis(rot_l[:, 2] + rot_r[:, 2], -(rot_l[:, 1] + rot_r[:, 1]))
-        eye_x, eye_y, eye_z = ((centre_l + centre_r) / 2).tolist()
+        (rot_l, centre_l), (rot_r, centre_r) = (sim.camera_pose(cam) for cam in CAMERAS)
+        cos_divergence = float(rot_l[:, 2] @ rot_r[:, 2])
+        rot_l, rot_r, centre_l, centre_r = rot_l.tolist(), rot_r.tolist(), centre_l.tolist(), centre_r.tolist()
+        optical_axis_l, optical_axis_r = [row[2] for row in rot_l], [row[2] for row in rot_r]
+        basis = gaze_basis(
+            [a + b for a, b in zip(optical_axis_l, optical_axis_r)], [-(a[1] + b[1]) for a, b in zip(rot_l, rot_r)]
+        )
+        eye_x, eye_y, eye_z = ((a + b) / 2 for a, b in zip(centre_l, centre_r))
         head_rot = sim.head_rotation().tolist()
         gaze_pan, gaze_tilt = head_frame_angles(basis[0], head_rot)
         reach = (spec["amplitude_deg"] if "amplitude_deg" in spec else hi) + 2.0  # 2 deg: sphere vs plane
@@ -201,8 +206,8 @@ class FixationTask(Task):
             return None  # the gaze is too far out for any candidate to land inside the region
         # Eyes whose axes diverge by more than twice the bin (plus the most vergence a target at the
         # near depth asks for) cannot both land within it: each is off by half the divergence.
-        divergence = math.degrees(math.acos(min(1.0, float(rot_l[:, 2] @ rot_r[:, 2]))))
-        max_vergence = 2 * math.degrees(math.atan(math.dist(centre_l.tolist(), centre_r.tolist()) / 2 / depth_lo))
+        divergence = math.degrees(math.acos(min(1.0, cos_divergence)))
+        max_vergence = 2 * math.degrees(math.atan(math.dist(centre_l, centre_r) / 2 / depth_lo))
         if "amplitude_deg" not in spec and divergence > 2 * hi + max_vergence + 2.0:
             return None
         intrinsics = [head.intrinsics(cam) for cam in CAMERAS]
@@ -217,7 +222,7 @@ class FixationTask(Task):
             position = (eye_x + depth * ray[0], eye_y + depth * ray[1], eye_z + depth * ray[2])
             amplitudes = []
             for cam, k in zip(CAMERAS, intrinsics):
-                pixel = sim.project(cam, position)
+                pixel = sim.project_floats(cam, position)
                 if pixel is None or not k.in_image(pixel, margin=_in_view_margin_px(k, depth)):
                     break
                 amplitudes.append(angle_from_center(k, pixel).total_deg)
