@@ -309,7 +309,7 @@ class SimHead(Head):
         target, (nx, ny, nz) = self.scene.target_position.tolist(), self.scene.target_normal.tolist()
         for cam in CAMERAS:
             pixel = self.project_floats(cam, target)
-            cx, cy, cz = self._pose_lists[cam][1]
+            cx, cy, cz = self._pose(cam)[1]
             # The marker is found only from its printed side.
             if pixel is not None and nx * (cx - target[0]) + ny * (cy - target[1]) + nz * (cz - target[2]) > 0:
                 u, v = pixel
@@ -335,25 +335,26 @@ class SimHead(Head):
     def camera_pose(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
         """(R, c): world-from-camera rotation in OpenCV convention and optical centre, world frame."""
         rot, centre = self._pose(check_camera(camera))
-        return rot.copy(), centre.copy()
+        return np.array(rot), np.array(centre)
 
-    def _pose(self, camera: str) -> tuple[np.ndarray, np.ndarray]:
-        """Cached camera poses, recomputed only after the joints moved (not copies: read only)."""
+    def _pose(self, camera: str) -> tuple[list[list[float]], list[float]]:
+        """Cached camera poses as plain floats (R's rows, c), recomputed only after the joints
+        moved (not copies: read only)."""
         if self._poses is None:
             mujoco.mj_camlight(self.model, self.data)
-            xmat, xpos = self.data.cam_xmat, self.data.cam_xpos
+            xmat, xpos = self.data.cam_xmat.tolist(), self.data.cam_xpos.tolist()
+            sx, sy, sz = OPENCV_FROM_MUJOCO_CAM.tolist()
             self._poses = {
-                cam: (xmat[i].reshape(3, 3) * OPENCV_FROM_MUJOCO_CAM, xpos[i].copy())
+                cam: ([[m[r] * sx, m[r + 1] * sy, m[r + 2] * sz] for r in (0, 3, 6)], xpos[i])
                 for cam, i in self.index.cameras.items()
+                for m in (xmat[i],)
             }
-            self._pose_lists = {cam: (rot.tolist(), centre.tolist()) for cam, (rot, centre) in self._poses.items()}
         return self._poses[camera]
 
     def project_floats(self, camera: str, point) -> tuple[float, float] | None:
         """`project` in plain floats, through the lens, without checks (it runs for every target
         candidate and detection): `camera` "left" or "right", `point` three floats."""
-        self._pose(camera)
-        rot, (cx, cy, cz) = self._pose_lists[camera]
+        rot, (cx, cy, cz) = self._pose(camera)
         dx, dy, dz = point[0] - cx, point[1] - cy, point[2] - cz
         r0, r1, r2 = rot
         z = dx * r0[2] + dy * r1[2] + dz * r2[2]  # camera frame: (p - c) @ R
