@@ -90,6 +90,7 @@ class _Plan:
     identity: bool  # exposure, gain and white balance are the reference
     decode: np.ndarray  # (256,) float32: code -> linear light, times exposure_scale
     gains: tuple  # per-channel gain * white balance, as a cv2 scalar
+    unit_gains: bool  # every gain is exactly 1: multiplying by them changes no bit, so it is skipped
     ceiling: tuple  # per-channel clip after gains: the ADC clips before white balance
     clip_below_one: bool  # some channel's ceiling is under full scale (white balance < 1)
     lut8: np.ndarray  # (1, 256, 3) uint8: the whole noise-free, blur-free mapping
@@ -160,7 +161,8 @@ class SensorModel:
             lin = self._defocus(lin, depth, settings.focus_m, levels)
         if self.noise:
             self._add_noise(lin, rng)
-        cv2.multiply(lin, plan.gains, dst=lin)
+        if not plan.unit_gains:
+            cv2.multiply(lin, plan.gains, dst=lin)
         if self.noise:  # only noise goes below zero
             cv2.max(lin, 0.0, dst=lin)
         if plan.clip_below_one:  # otherwise the 8-bit conversion saturates at 1 by itself
@@ -198,6 +200,7 @@ class SensorModel:
             identity=bool(t * g == 1.0 and np.all(wb == 1.0)),
             decode=decode.astype(np.float32),
             gains=(*(g * wb), 0.0),
+            unit_gains=bool(np.all(g * wb == 1.0)),
             ceiling=(*ceiling, 0.0),
             clip_below_one=bool(np.any(ceiling < 1.0)),
             lut8=np.ascontiguousarray(lut8),
