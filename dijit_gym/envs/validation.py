@@ -46,6 +46,20 @@ def check_real(name: str, value, lo: float = -math.inf, hi: float = math.inf, *,
     return v
 
 
+def check_range(name: str, value, limits: tuple[float, float], positive: bool = False) -> tuple[float, float]:
+    """(lo, hi) with lo <= hi inside `limits` (lo > 0 where `positive`)."""
+    allowed = f"(lo, hi) with {limits[0]:g} {'<' if positive else '<='} lo <= hi <= {limits[1]:g}"
+    try:
+        lo, hi = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {allowed}, got {brief(value)}") from None
+    lo = check_real(name, lo, limits[0], limits[1], lo_open=positive)
+    hi = check_real(name, hi, limits[0], limits[1], lo_open=positive)
+    if lo > hi:
+        raise ValueError(f"{name} must be {allowed}, got {brief(value)}")
+    return lo, hi
+
+
 def check_int(name: str, value, lo: int) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < lo:
         raise ValueError(f"{name} must be an integer >= {lo}, got {brief(value)}")

@@ -71,22 +71,25 @@ so in humans)").
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
 from dijit_gym.camera_model import angle_from_center
 from dijit_gym.envs.targets import DEPTH_RANGE_M, gaze_basis, rotate_towards
-from dijit_gym.envs.validation import brief, check_choice, check_real
+from dijit_gym.envs.validation import check_choice, check_range, check_real
 from dijit_gym.head import CAMERAS, TICK_HZ, Head, simulation_access
 from dijit_gym.tasks.base import EnvSettings, Metric, Task, TaskSpec
 from dijit_gym.tasks.fixation import EYE_MOTORS
+from dijit_gym.tasks.latency import (  # noqa: F401  (HUMAN_LATENCY_S, MAX_LATENCY_S: documented here)
+    DEFAULT_LATENCY_S,
+    HUMAN_LATENCY_S,
+    MAX_LATENCY_S,
+    DelayedVision,
+    check_latency,
+)
 from dijit_gym.tasks.trajectories import KINDS, Trajectory, TrajectoryRanges
 
 EPISODE_TICKS = 180  # 3 s at 60 Hz (the registered time limit)
-DEFAULT_LATENCY_S = 0.05  # estimate, see the module docstring
-HUMAN_LATENCY_S = 0.1  # paper, "Discussion": about 100 ms in humans
-MAX_LATENCY_S = 0.5
 SCORED_FROM_S = 0.5  # estimate: the first half second (the first fixation) is not scored
 # Catch-up saccade: a tick in which the gaze turns faster than this and differs from the target's
 # angular velocity by more than it (estimate: about 1.7 deg per 60 Hz tick; smooth pursuit of the
@@ -120,10 +123,10 @@ class PursuitTask(Task):
     def __init__(self, *, ranges: TrajectoryRanges, visual_latency_s: float, lost_target_error_deg: float = 25.0):
         self.ranges = ranges
         self.visual_latency_s = visual_latency_s
-        self.latency_ticks = round(visual_latency_s * TICK_HZ)
+        self.vision = DelayedVision(visual_latency_s)
+        self.latency_ticks = self.vision.ticks
         self.lost_target_error_deg = lost_target_error_deg
         self.trajectory: Trajectory | None = None
-        self._queue: deque = deque(maxlen=self.latency_ticks + 1)
 
     @classmethod
     def from_env(
@@ -141,14 +144,14 @@ class PursuitTask(Task):
         check_choice("trajectory", trajectory, ("mixed", *KINDS))
         ranges = TrajectoryRanges(
             kind=trajectory,
-            speed_deg_s=_check_range("ramp_speed_deg_s", ramp_speed_deg_s, LIMITS["ramp_speed_deg_s"], positive=True),
-            frequency_hz=_check_range(
+            speed_deg_s=check_range("ramp_speed_deg_s", ramp_speed_deg_s, LIMITS["ramp_speed_deg_s"], positive=True),
+            frequency_hz=check_range(
                 "sine_frequency_hz", sine_frequency_hz, LIMITS["sine_frequency_hz"], positive=True
             ),
-            amplitude_deg=_check_range("sine_amplitude_deg", sine_amplitude_deg, LIMITS["sine_amplitude_deg"]),
+            amplitude_deg=check_range("sine_amplitude_deg", sine_amplitude_deg, LIMITS["sine_amplitude_deg"]),
             depth_m=settings.targets.depth_m,
         )
-        latency = check_real("visual_latency_s", visual_latency_s, 0.0, MAX_LATENCY_S)
+        latency = check_latency(visual_latency_s)
         return cls(ranges=ranges, visual_latency_s=latency, lost_target_error_deg=settings.lost_target_error_deg)
 
     # ---- Task hooks -----------------------------------------------------------------------
@@ -209,14 +212,7 @@ class PursuitTask(Task):
         return float(sum(info["reward_terms"].values())), False, info
 
     def visual_observation(self, obs: dict, reset: bool) -> dict:
-        visual = {k: obs[k] for k in ("target_px", "target_visible", *CAMERAS) if k in obs}
-        if reset:
-            self._queue.clear()
-            self._queue.extend([visual] * self._queue.maxlen)
-        else:
-            self._queue.append(visual)
-        delayed = self._queue[0]
-        return {**obs, **{k: v.copy() for k, v in delayed.items()}}
+        return self.vision.observe(obs, reset)
 
     def episode_metrics(self, infos) -> dict[str, float]:
         return pursuit_metrics(infos)
@@ -285,20 +281,6 @@ def pursuit_metrics(infos) -> dict[str, float]:
         out[f"{cam}_gain"] = gain
         out[f"{cam}_catch_up_saccades"] = float(np.sum(onsets))
     return out
-
-
-def _check_range(name: str, value, limits: tuple[float, float], positive: bool = False) -> tuple[float, float]:
-    """(lo, hi) with lo <= hi inside `limits` (lo > 0 where `positive`)."""
-    allowed = f"(lo, hi) with {limits[0]:g} {'<' if positive else '<='} lo <= hi <= {limits[1]:g}"
-    try:
-        lo, hi = value
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {allowed}, got {brief(value)}") from None
-    lo = check_real(name, lo, limits[0], limits[1], lo_open=positive)
-    hi = check_real(name, hi, limits[0], limits[1], lo_open=positive)
-    if lo > hi:
-        raise ValueError(f"{name} must be {allowed}, got {brief(value)}")
-    return lo, hi
 
 
 SPEC = TaskSpec(
