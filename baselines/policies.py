@@ -32,3 +32,11 @@ def homography_pursuit(env, arg=None, *, calibration_path=None, progress: bool =
     from baselines.homography.pursuit import HomographyPursuitPolicy
 
     return HomographyPursuitPolicy.from_env(env, path=calibration_path, progress=progress)
+
+
+def homography_stabilize(env, arg=None, *, calibration_path=None, progress: bool = True, **_):
+    """`Dijit/Stabilize-v1`: counter-rotation from the neck commands and IMUs through the calibrated
+    map, with delayed visual correction."""
+    from baselines.homography.stabilize import HomographyStabilizePolicy
+
+    return HomographyStabilizePolicy.from_env(env, path=calibration_path, progress=progress)

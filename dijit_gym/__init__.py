@@ -18,6 +18,7 @@ FIXATION_ID = f"Dijit/Fixation-v{TWIN_VERSION}"
 FIXATION_FRAMES_ID = f"Dijit/FixationFrames-v{TWIN_VERSION}"
 HEAD_ID = f"Dijit/Head-v{TWIN_VERSION}"
 PURSUIT_ID = f"Dijit/Pursuit-v{TWIN_VERSION}"  # first registered on twin version 1
+STABILIZE_ID = f"Dijit/Stabilize-v{TWIN_VERSION}"  # first registered on twin version 1
 
 # String entry points: importing dijit_gym stays cheap (no MuJoCo until an env is made).
 register(
@@ -43,4 +44,10 @@ register(
     entry_point="dijit_gym.envs.dijit_env:DijitEnv",
     max_episode_steps=180,  # 3 s at 60 Hz (dijit_gym.tasks.pursuit.EPISODE_TICKS)
     kwargs={"task": "pursuit", "control": "frame", "max_delta_deg": 10.0},
+)
+register(
+    id=STABILIZE_ID,
+    entry_point="dijit_gym.envs.dijit_env:DijitEnv",
+    max_episode_steps=180,  # 3 s at 60 Hz (dijit_gym.tasks.stabilize.EPISODE_TICKS)
+    kwargs={"task": "stabilize", "control": "frame", "max_delta_deg": 10.0},
 )

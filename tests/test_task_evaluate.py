@@ -36,6 +36,25 @@ def test_evaluate_pursuit_with_its_baseline_writes_the_report_table_and_plot(tmp
     assert "wrote" in capsys.readouterr().out
 
 
+def test_evaluate_stabilize_with_its_baseline_writes_the_report_table_and_plot(tmp_path, pursuit_calibration):
+    from dijit_gym.tasks.stabilize import StabilizeTask
+
+    out = tmp_path / "stabilize"
+    argv = ["evaluate", "--task", "stabilize", "--episodes", "2", "--out", str(out), "--no-progress"]
+    assert main([*argv, "--policy", "baseline", "--calibration", str(pursuit_calibration[1])]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.png", "report.json", "report.md"]
+    report = json.loads((out / "report.json").read_text())
+    assert (report["policy"], report["env_id"], report["main_metric"]) == (
+        "homography-stabilize",
+        "Dijit/Stabilize-v1",
+        "rms_error_deg",
+    )
+    assert set(report["summary"]) == {key for m in StabilizeTask.metrics for key in m.keys()}
+    assert all(r["condition"] in ("sinusoid", "random") for r in report["records"])
+    assert report["summary"]["left_rms_error_deg"]["mean"] < 2.0  # the baseline holds the target
+    assert "| rms_slip_deg_s | deg/s |" in (out / "report.md").read_text()
+
+
 def test_every_policy_meets_the_same_seeded_episodes_and_a_rerun_is_identical(tmp_path):
     reports = []
     for name, policy in (("a", "random"), ("b", "random"), ("c", "naive")):
@@ -54,7 +73,7 @@ def test_every_policy_meets_the_same_seeded_episodes_and_a_rerun_is_identical(tm
         (["--task", "fixation", "--episodes", "3"], "--episodes and --env-kwarg are for tasks scored by episodes"),
         (["--env-kwarg", "visual_latency_s=0.1"], "--episodes and --env-kwarg are for tasks scored by episodes"),
         (["--task", "pursuit", "--env-kwarg", "build_seed=3"], "--env-kwarg build_seed: set it with its own option"),
-        (["--task", "saccade"], "unknown task 'saccade'; choose one of fixation, none, pursuit"),
+        (["--task", "saccade"], "unknown task 'saccade'; choose one of fixation, none, pursuit, stabilize"),
         (["--task", "none"], "task 'none' names no baseline policy"),
         (["--task", "pursuit", "--episodes", "0"], "--episodes must be >= 1"),
         (["--task", "pursuit", "--detector", "bogus"], "--detector must be one of"),
