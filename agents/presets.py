@@ -10,12 +10,12 @@ from agents.config import AgentConfig, PPOParams
 DISTRIBUTION_BUILDS = tuple(range(1, 17))
 
 
-PRESET_TASKS = ("fixation", "pursuit")
+PRESET_TASKS = ("fixation", "pursuit", "stabilize")
 
 
 def preset(agent: str = "features", *, builds: str = "single", task: str = "fixation") -> AgentConfig:
     """The default config of `agent` ("features" | "pixels") over one build (seed 0) or the
-    distribution `DISTRIBUTION_BUILDS` (`builds="distribution"`), for `task` (fixation or pursuit)."""
+    distribution `DISTRIBUTION_BUILDS` (`builds="distribution"`), for `task` (one of `PRESET_TASKS`)."""
     if builds not in ("single", "distribution"):
         raise ValueError(f"builds must be 'single' or 'distribution', got {builds!r}")
     if task not in PRESET_TASKS:
@@ -23,6 +23,8 @@ def preset(agent: str = "features", *, builds: str = "single", task: str = "fixa
     build_seeds = (0,) if builds == "single" else DISTRIBUTION_BUILDS
     if task == "pursuit":
         return pursuit_preset(agent, build_seeds)
+    if task == "stabilize":
+        return stabilize_preset(agent, build_seeds)
     if agent == "features":
         return AgentConfig(agent="features", build_seeds=build_seeds, device="cpu")
     if agent == "pixels":
@@ -50,13 +52,13 @@ def preset(agent: str = "features", *, builds: str = "single", task: str = "fixa
     raise ValueError(f"agent must be 'features' or 'pixels', got {agent!r}")
 
 
-def pursuit_preset(agent: str, build_seeds: tuple) -> AgentConfig:
+def pursuit_preset(agent: str, build_seeds: tuple, task: str = "pursuit") -> AgentConfig:
     """`Dijit/Pursuit-v1`'s features agent (an untuned starting point: docs/agents.md). It sees its
     last 8 observations (133 ms), since detections arrive late and a velocity needs more than one
     frame; gamma 0.9 since an action shows in the error only after the visual latency; small
     action noise (exp(-2) of 10 deg per tick) for sub-degree tracking."""
     if agent != "features":
-        raise ValueError(f"task 'pursuit' has a preset for the features agent only, got {agent!r}")
+        raise ValueError(f"task {task!r} has a preset for the features agent only, got {agent!r}")
     ppo = PPOParams(
         learning_rate=3e-4,
         n_steps=180,  # one whole episode per env and rollout
@@ -70,7 +72,7 @@ def pursuit_preset(agent: str, build_seeds: tuple) -> AgentConfig:
     )
     return AgentConfig(
         agent="features",
-        task="pursuit",
+        task=task,
         history=8,
         total_timesteps=1_000_000,
         n_envs=8,
@@ -82,6 +84,13 @@ def pursuit_preset(agent: str, build_seeds: tuple) -> AgentConfig:
         checkpoint_freq=200_000,
         device="cpu",
     )
+
+
+def stabilize_preset(agent: str, build_seeds: tuple) -> AgentConfig:
+    """`Dijit/Stabilize-v1`'s features agent: pursuit's (an untuned starting point), since the task
+    has the same shape: 60 Hz, 3 s episodes, late detections. The 8 stacked observations give it
+    the neck's commanded velocity (neck motors in `motors`) and the IMUs' rates beside them."""
+    return pursuit_preset(agent, build_seeds, task="stabilize")
 
 
 def tiny(config: AgentConfig, timesteps: int = 64) -> AgentConfig:

@@ -339,6 +339,31 @@ def test_bad_task_configs_are_refused(make, match):
         make()
 
 
+def test_a_stabilize_agent_trains_from_its_preset_and_acts_on_its_env(tmp_path):
+    """`dijit train --task stabilize`'s preset, tiny: it trains on Dijit/Stabilize-v1, its config
+    says so, and the loaded policy drives the eyes of a stabilize env (the neck stays the task's)."""
+    from agents.train import train
+
+    config = tiny(preset("features", task="stabilize"), timesteps=64)
+    assert (config.task, config.history, config.ppo.gamma) == ("stabilize", 8, 0.9)
+    summary = train(config, tmp_path, progress_bar=False, tensorboard=False)
+    assert summary["status"] == "done"
+    assert json.loads((tmp_path / "config.json").read_text())["task"] == "stabilize"
+    env = gym.make("Dijit/Stabilize-v1", build_seed=0)
+    try:
+        policy = load_policy(tmp_path, env)
+        obs, _ = env.reset(seed=1)
+        for step in range(5):
+            action, _ = policy.predict(obs, episode_start=np.array([step == 0]))
+            assert env.action_space.contains(action)
+            obs, _, _, _, info = env.step(action)
+        assert info["neck_command"] == obs["motors"][6:9].tolist()
+        with pytest.raises(AgentFileError, match="task 'stabilize' \\(the env has 'fixation'"):
+            load_policy(tmp_path, _env())
+    finally:
+        env.close()
+
+
 def test_train_refuses_compare_builds_for_pursuit_before_training(tmp_path, capsys):
     from dijit_gym.cli import main
 
