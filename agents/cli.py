@@ -87,7 +87,7 @@ def _add_rllib_options(p) -> None:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
-        help="train a PPO agent (stable-baselines3, or Ray RLlib with --engine rllib): fixation, pursuit or stabilize",
+        help="train a PPO agent (stable-baselines3, or Ray RLlib with --engine rllib) on a task",
         description="Train PPO on Dijit/Fixation-v1 (--task pursuit: Dijit/Pursuit-v1, --task stabilize: "
         "Dijit/Stabilize-v1; --env: any Dijit/* id) and "
         "save model.zip, vecnormalize.pkl and config.json (--engine rllib: policy.pt and config.json) in --out. "
@@ -96,10 +96,10 @@ def register(subparsers) -> None:
     p.add_argument("--agent", choices=("features", "pixels"), default=None, help="default: features")
     p.add_argument(
         "--task",
-        choices=("fixation", "pursuit", "stabilize"),  # agents.presets.PRESET_TASKS (not imported: cheap --help)
+        choices=("fixation", "pursuit", "stabilize", "search"),  # agents.presets.PRESET_TASKS (cheap --help)
         default=None,
-        help="the task to train on (default fixation; pursuit: Dijit/Pursuit-v1, stabilize: Dijit/Stabilize-v1; "
-        "features agent)",
+        help="the task to train on (default fixation; pursuit: Dijit/Pursuit-v1, stabilize: Dijit/Stabilize-v1, "
+        "search: Dijit/Search-v1; features agent)",
     )
     p.add_argument("--engine", choices=("sb3", "rllib"), default="sb3", help="stable-baselines3 (default) or Ray RLlib")
     p.add_argument("--env", default=None, metavar="ID", help="a registered Dijit/* env id (default: the task's env)")

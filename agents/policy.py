@@ -187,6 +187,15 @@ def check_twin_version(config_path: Path, summary: dict, env) -> None:
         )
 
 
+def _action_count(config: AgentConfig) -> int:
+    """How many motors the agent's task drives: the task's own (search: 7), or fixation's eyes
+    (4) and, with `neck=True`, the neck (3)."""
+    from dijit_gym.tasks import get_task
+
+    motors = get_task(config.task).task.motors
+    return len(motors) if motors else 4 + 3 * bool(config.env_kwargs.get("neck", False))
+
+
 def check_env_matches(config: AgentConfig, env) -> None:
     """AgentFileError unless `env` offers the observations and actions the agent was trained on."""
     base = env.unwrapped
@@ -207,11 +216,9 @@ def check_env_matches(config: AgentConfig, env) -> None:
         )
     mapping = getattr(base, "action_mapping", None)
     shape = getattr(env.action_space, "shape", None)
-    if shape != (4 + 3 * bool(config.env_kwargs.get("neck", False)),):
-        problems.append(
-            f"action space Box(-1, 1, ({4 + 3 * config.env_kwargs.get('neck', False)},)) "
-            f"(the env has {env.action_space})"
-        )
+    n_actions = _action_count(config)
+    if shape != (n_actions,):
+        problems.append(f"action space Box(-1, 1, ({n_actions},)) (the env has {env.action_space})")
     want_delta = float(config.env_kwargs.get("max_delta_deg", 30.0))
     if mapping is not None and (mapping.mode != "relative" or not np.isclose(mapping.max_delta_deg, want_delta)):
         problems.append(

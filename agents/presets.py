@@ -10,7 +10,7 @@ from agents.config import AgentConfig, PPOParams
 DISTRIBUTION_BUILDS = tuple(range(1, 17))
 
 
-PRESET_TASKS = ("fixation", "pursuit", "stabilize")
+PRESET_TASKS = ("fixation", "pursuit", "stabilize", "search")
 
 
 def preset(agent: str = "features", *, builds: str = "single", task: str = "fixation") -> AgentConfig:
@@ -25,6 +25,8 @@ def preset(agent: str = "features", *, builds: str = "single", task: str = "fixa
         return pursuit_preset(agent, build_seeds)
     if task == "stabilize":
         return stabilize_preset(agent, build_seeds)
+    if task == "search":
+        return search_preset(agent, build_seeds)
     if agent == "features":
         return AgentConfig(agent="features", build_seeds=build_seeds, device="cpu")
     if agent == "pixels":
@@ -91,6 +93,29 @@ def stabilize_preset(agent: str, build_seeds: tuple) -> AgentConfig:
     has the same shape: 60 Hz, 3 s episodes, late detections. The 8 stacked observations give it
     the neck's commanded velocity (neck motors in `motors`) and the IMUs' rates beside them."""
     return pursuit_preset(agent, build_seeds, task="stabilize")
+
+
+def search_preset(agent: str, build_seeds: tuple) -> AgentConfig:
+    """`Dijit/Search-v1`'s features agent (an untuned starting point): saccade-level steps of the
+    neck and the eyes, at most 30 deg each; the last 4 observations, so that it can tell where it
+    has already looked; gamma 0.95 over episodes of up to 24 saccades."""
+    if agent != "features":
+        raise ValueError(f"task 'search' has a preset for the features agent only, got {agent!r}")
+    ppo = PPOParams(learning_rate=3e-4, n_steps=96, batch_size=384, n_epochs=10, gamma=0.95, gae_lambda=0.95)
+    return AgentConfig(
+        agent="features",
+        task="search",
+        history=4,
+        total_timesteps=300_000,
+        n_envs=8,
+        build_seeds=build_seeds,
+        env_kwargs={"max_delta_deg": 30.0},
+        wide_amplitude_prob=0.0,
+        ppo=ppo,
+        eval_freq=0,
+        checkpoint_freq=100_000,
+        device="cpu",
+    )
 
 
 def tiny(config: AgentConfig, timesteps: int = 64) -> AgentConfig:

@@ -40,3 +40,10 @@ def homography_stabilize(env, arg=None, *, calibration_path=None, progress: bool
     from baselines.homography.stabilize import HomographyStabilizePolicy
 
     return HomographyStabilizePolicy.from_env(env, path=calibration_path, progress=progress)
+
+
+def homography_search(env, arg=None, *, calibration_path=None, progress: bool = True, **_):
+    """`Dijit/Search-v1`: a scripted scan of the neck, then homography saccades once the marker is seen."""
+    from baselines.homography.search import HomographySearchPolicy
+
+    return HomographySearchPolicy.from_env(env, path=calibration_path, progress=progress)

@@ -19,6 +19,7 @@ FIXATION_FRAMES_ID = f"Dijit/FixationFrames-v{TWIN_VERSION}"
 HEAD_ID = f"Dijit/Head-v{TWIN_VERSION}"
 PURSUIT_ID = f"Dijit/Pursuit-v{TWIN_VERSION}"  # first registered on twin version 1
 STABILIZE_ID = f"Dijit/Stabilize-v{TWIN_VERSION}"  # first registered on twin version 1
+SEARCH_ID = f"Dijit/Search-v{TWIN_VERSION}"  # first registered on twin version 1
 
 # String entry points: importing dijit_gym stays cheap (no MuJoCo until an env is made).
 register(
@@ -50,4 +51,10 @@ register(
     entry_point="dijit_gym.envs.dijit_env:DijitEnv",
     max_episode_steps=180,  # 3 s at 60 Hz (dijit_gym.tasks.stabilize.EPISODE_TICKS)
     kwargs={"task": "stabilize", "control": "frame", "max_delta_deg": 10.0},
+)
+register(
+    id=SEARCH_ID,
+    entry_point="dijit_gym.envs.dijit_env:DijitEnv",
+    max_episode_steps=24,  # saccades (dijit_gym.tasks.search.EPISODE_STEPS)
+    kwargs={"task": "search", "control": "saccade"},
 )

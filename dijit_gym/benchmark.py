@@ -235,6 +235,13 @@ def task_env_ids() -> dict[str, str]:
     return {spec.name: spec.env_id for spec in specs if not spec.paper_protocol and spec.task.metrics}
 
 
+def task_unit(env_id: str) -> str:
+    """What a task env is measured in: "steps" at 60 Hz frame control (one tick each), "ticks" for
+    saccade-level envs (a step settles a saccade: many ticks), so both compare with the frame-level
+    fixation env, whose steps are ticks."""
+    return "ticks" if gym.spec(env_id).kwargs.get("control") == "saccade" else "steps"
+
+
 def _measure_tasks(seconds: float, rounds: int) -> dict:
     """Each task env beside the frame-level fixation env, features mode, the fast (projection)
     detector, random actions: in alternating rounds, so both see the same machine."""
@@ -242,6 +249,7 @@ def _measure_tasks(seconds: float, rounds: int) -> dict:
 
     reference = latest_env_id(FIXATION_FRAMES)
     ids = {"fixation_frames": reference, **task_env_ids()}
+    units = {name: "steps" if name == "fixation_frames" else task_unit(env_id) for name, env_id in ids.items()}
     fast = {"head_kwargs": {"target_detector": "projection"}}
     runners = {name: _EnvRunner("features", env_id=env_id, **fast) for name, env_id in ids.items()}
     rates: dict[str, list[float]] = {name: [] for name in runners}
@@ -249,21 +257,23 @@ def _measure_tasks(seconds: float, rounds: int) -> dict:
     for _ in range(rounds):
         for name, runner in runners.items():
             run = runner.run(seconds / rounds)
-            rates[name].append(run["steps"] / run["s"])
-            totals[name][0] += run["steps"]
+            rates[name].append(run[units[name]] / run["s"])
+            totals[name][0] += run[units[name]]
             totals[name][1] += run["s"]
     for runner in runners.values():
         runner.close()
     out = {"reference": reference, "detector": "projection", "obs_mode": "features"}
     for name, env_id in ids.items():
+        unit = units[name]
         entry = {
             "env_id": env_id,
-            "env_steps_per_s": totals[name][0] / totals[name][1],
-            "env_steps_per_s_median_round": statistics.median(rates[name]),
+            "unit": unit,
+            f"env_{unit}_per_s": totals[name][0] / totals[name][1],
+            f"env_{unit}_per_s_median_round": statistics.median(rates[name]),
         }
         if name != "fixation_frames":
             ratios = [a / b for a, b in zip(rates[name], rates["fixation_frames"])]
-            entry["vs_fixation_frames"] = entry["env_steps_per_s"] / out["fixation_frames"]["env_steps_per_s"]
+            entry["vs_fixation_frames"] = entry[f"env_{unit}_per_s"] / out["fixation_frames"]["env_steps_per_s"]
             entry["vs_fixation_frames_median_round"] = statistics.median(ratios)
             entry["vs_fixation_frames_rounds"] = [round(r, 3) for r in ratios]
         out[name] = entry
@@ -272,7 +282,8 @@ def _measure_tasks(seconds: float, rounds: int) -> dict:
 
 def run_env_benchmark(seconds: float = 3.0, rounds: int = 7) -> dict:
     """Env steps per second in features and pixels modes, each beside its floor; and each task
-    env scored by episodes beside the frame-level fixation env (`tasks`)."""
+    env scored by episodes beside the frame-level fixation env (`tasks`: steps per second, or
+    simulated ticks per second for saccade-level envs, `task_unit`)."""
     seconds = check_seconds(seconds)
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1:
         raise ValueError(f"rounds must be a positive integer, got {rounds!r}")

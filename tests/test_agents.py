@@ -328,7 +328,8 @@ def test_a_pursuit_agent_trains_from_its_preset_and_acts_with_the_history_it_tra
     "make, match",
     [
         (lambda: preset("pixels", task="pursuit"), "features agent only"),
-        (lambda: preset("features", task="search"), "task must be one of"),
+        (lambda: preset("features", task="saccade"), "task must be one of"),
+        (lambda: preset("pixels", task="search"), "features agent only"),
         (lambda: AgentConfig(task="pursuit", eval_freq=1000, wide_amplitude_prob=0.0), "eval_freq and wide_amplitude"),
         (lambda: AgentConfig(task="nothing"), "task must be one of"),
         (lambda: AgentConfig(agent="pixels", history=4), "history must be >= 1, and above 1 only"),
@@ -360,6 +361,24 @@ def test_a_stabilize_agent_trains_from_its_preset_and_acts_on_its_env(tmp_path):
         assert info["neck_command"] == obs["motors"][6:9].tolist()
         with pytest.raises(AgentFileError, match="task 'stabilize' \\(the env has 'fixation'"):
             load_policy(tmp_path, _env())
+    finally:
+        env.close()
+
+
+def test_a_search_agent_trains_from_its_preset_and_drives_neck_and_eyes(tmp_path):
+    """`dijit train --task search`'s preset, tiny: it trains on Dijit/Search-v1 (7 motors, saccade
+    steps) and the loaded policy acts on a search env."""
+    from agents.train import train
+
+    config = tiny(preset("features", task="search"), timesteps=32)
+    assert (config.task, config.history, config.env_kwargs) == ("search", 4, {"max_delta_deg": 30.0})
+    assert train(config, tmp_path, progress_bar=False, tensorboard=False)["status"] == "done"
+    env = gym.make("Dijit/Search-v1", build_seed=0)
+    try:
+        policy = load_policy(tmp_path, env)
+        obs, _ = env.reset(seed=1)
+        action, _ = policy.predict(obs, episode_start=np.array([True]))
+        assert action.shape == (7,) and env.action_space.contains(action)
     finally:
         env.close()
 

@@ -134,7 +134,15 @@ def test_bench_sets_each_task_env_beside_the_frame_level_fixation_env(monkeypatc
         pursuit["env_steps_per_s"] / tasks["fixation_frames"]["env_steps_per_s"]
     )
     assert len(pursuit["vs_fixation_frames_rounds"]) == 7 and result["pass"]["pursuit_vs_fixation_frames"] is False
-    assert benchmark.task_env_ids() == {"pursuit": "Dijit/Pursuit-v1", "stabilize": "Dijit/Stabilize-v1"}
+    assert benchmark.task_env_ids() == {
+        "pursuit": "Dijit/Pursuit-v1",
+        "search": "Dijit/Search-v1",
+        "stabilize": "Dijit/Stabilize-v1",
+    }
+    assert (pursuit["unit"], tasks["search"]["unit"]) == ("steps", "ticks")  # search: a step is a saccade
+    assert tasks["search"]["vs_fixation_frames"] == pytest.approx(
+        tasks["search"]["env_ticks_per_s"] / tasks["fixation_frames"]["env_steps_per_s"]
+    )
     stabilize = tasks["stabilize"]
     assert stabilize["vs_fixation_frames"] == pytest.approx(
         stabilize["env_steps_per_s"] / tasks["fixation_frames"]["env_steps_per_s"]

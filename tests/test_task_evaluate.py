@@ -73,7 +73,7 @@ def test_every_policy_meets_the_same_seeded_episodes_and_a_rerun_is_identical(tm
         (["--task", "fixation", "--episodes", "3"], "--episodes and --env-kwarg are for tasks scored by episodes"),
         (["--env-kwarg", "visual_latency_s=0.1"], "--episodes and --env-kwarg are for tasks scored by episodes"),
         (["--task", "pursuit", "--env-kwarg", "build_seed=3"], "--env-kwarg build_seed: set it with its own option"),
-        (["--task", "saccade"], "unknown task 'saccade'; choose one of fixation, none, pursuit, stabilize"),
+        (["--task", "saccade"], "unknown task 'saccade'; choose one of fixation, none, pursuit, search, stabilize"),
         (["--task", "none"], "task 'none' names no baseline policy"),
         (["--task", "pursuit", "--episodes", "0"], "--episodes must be >= 1"),
         (["--task", "pursuit", "--detector", "bogus"], "--detector must be one of"),

@@ -54,25 +54,31 @@ def markdown_task_table(report: dict) -> str:
         "",
     ]
     eyed = [m for m in report["metrics"] if m["per_eye"]]
-    lines += ["| metric | unit | " + " | ".join(CAMERAS) + " |", "|---|---|" + "---|" * len(CAMERAS)]
-    for m in report["metrics"]:
-        keys = [f"{cam}_{m['name']}" for cam in CAMERAS] if m["per_eye"] else [m["name"]]
-        cells = []
-        for key in keys:
-            s = report["summary"][key]
-            cells.append(
-                f"{_fmt(s['mean'], m['unit'])} ({_fmt(s['median'], m['unit'])}, {_fmt(s['sd'], m['unit'])})"
-                if s["n"]
-                else "n/a"
-            )
-        lines.append(f"| {m['name']} | {m['unit']} | " + " | ".join(cells) + " |")
-    main = next((m for m in eyed if m["name"] == report["main_metric"]), None)
+    whole = [m for m in report["metrics"] if not m["per_eye"]]
+
+    def cell(key: str, unit: str) -> str:
+        s = report["summary"][key]
+        if not s["n"]:
+            return "n/a"
+        return f"{_fmt(s['mean'], unit)} ({_fmt(s['median'], unit)}, {_fmt(s['sd'], unit)})"
+
+    if eyed:
+        lines += ["| metric | unit | " + " | ".join(CAMERAS) + " |", "|---|---|" + "---|" * len(CAMERAS)]
+        for m in eyed:
+            cells = [cell(f"{cam}_{m['name']}", m["unit"]) for cam in CAMERAS]
+            lines.append(f"| {m['name']} | {m['unit']} | " + " | ".join(cells) + " |")
+    if whole:  # one value per episode, both eyes together
+        lines += [""] * bool(eyed) + ["| metric | unit | both eyes |", "|---|---|---|"]
+        for m in whole:
+            lines.append(f"| {m['name']} | {m['unit']} | {cell(m['name'], m['unit'])} |")
+    main = next((m for m in report["metrics"] if m["name"] == report["main_metric"]), None)
     if report["by_condition"] and main is not None:
-        lines += ["", f"{main['name']} by condition:", "", "| condition | " + " | ".join(CAMERAS) + " |"]
-        lines.append("|---|" + "---|" * len(CAMERAS))
+        columns = CAMERAS if main["per_eye"] else ("both eyes",)
+        keys = [f"{cam}_{main['name']}" for cam in CAMERAS] if main["per_eye"] else [main["name"]]
+        lines += ["", f"{main['name']} by condition:", "", "| condition | " + " | ".join(columns) + " |"]
+        lines.append("|---|" + "---|" * len(columns))
         for condition, values in report["by_condition"].items():
-            cells = [_fmt(values[f"{cam}_{main['name']}"], main["unit"]) for cam in CAMERAS]
-            lines.append(f"| {condition} | " + " | ".join(cells) + " |")
+            lines.append(f"| {condition} | " + " | ".join(_fmt(values[k], main["unit"]) for k in keys) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -97,11 +103,11 @@ def save_metrics_plot(report: dict, path: str | os.PathLike) -> Path:
                 ys = [r["metrics"].get(key) for r in records if str(r["condition"]) == condition]
                 ys = np.array([y for y in ys if y is not None and np.isfinite(y)], dtype=float)
                 x = ci + (ei - 0.5) * 0.3 + np.linspace(-0.08, 0.08, len(ys)) if len(ys) else []
-                label = cam if ci == 0 else None
+                label = (cam or "both eyes") if ci == 0 else None
                 ax.scatter(x, ys, s=12, color=colours.get(cam, "0.3"), alpha=0.7, label=label)
                 if len(ys):
                     ax.hlines(ys.mean(), ci + (ei - 0.5) * 0.3 - 0.12, ci + (ei - 0.5) * 0.3 + 0.12, color="k", lw=1.5)
-        ax.set_xticks(range(len(conditions)), conditions, fontsize=8)
+        ax.set_xticks(range(len(conditions)), [c if c != "None" else "all" for c in conditions], fontsize=8)
         ax.set_title(f"{m['name']} ({m['unit']})", fontsize=9)
         ax.grid(alpha=0.25)
     axes[0].legend(fontsize=7, loc="best")
