@@ -7,6 +7,7 @@
 | `Dijit/FixationFrames-v1` | the same, frame by frame | `frame` (60 Hz) | eye pan/tilt | minus the error each tick |
 | `Dijit/Pursuit-v1` | keep both eyes on a moving marker, detections late (`dijit_gym.tasks.pursuit`) | `frame` (60 Hz) | eye pan/tilt | minus the retinal error each tick |
 | `Dijit/Stabilize-v1` | hold a still marker while the task swings the neck (`dijit_gym.tasks.stabilize`) | `frame` (60 Hz) | eye pan/tilt | minus the retinal error and weighted slip each tick |
+| `Dijit/Search-v1` | find a marker out of both views and fixate it (`dijit_gym.tasks.search`) | `saccade` | eye pan/tilt + neck | minus the error each saccade |
 | `Dijit/Head-v1` | none: a base for your own tasks | `frame` | all 9 motors + optics | 0 |
 
 The env composes a head (`backend`), a task (`dijit_gym.tasks`: target placement, detections,
@@ -71,7 +72,7 @@ another with the same kwargs, and give vector envs factories (`gym.make_vec`, `S
 ## Arguments
 | kwarg | default | meaning |
 |---|---|---|
-| `task` | "fixation" | a registered task: "fixation", "pursuit", "stabilize" or "none" |
+| `task` | "fixation" | a registered task: "fixation", "pursuit", "stabilize", "search" or "none" |
 | `control` | "saccade" | "saccade" (a step is a settled saccade) or "frame" (a 60 Hz tick) |
 | `obs_mode` | "features" | "features", "pixels" or "both" |
 | `action_mode` | "relative" | "relative" or "absolute" |

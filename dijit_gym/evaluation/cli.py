@@ -138,7 +138,7 @@ def register(subparsers) -> None:
         "--policy",
         default=BASELINE,
         metavar="|".join((BASELINE, *policy_names())),
-        help="baseline (the task's own: homography for fixation, homography-pursuit for pursuit; the "
+        help="baseline (the task's own: homography for fixation, homography-TASK for the others; the "
         "homography ones calibrate the build first if needed), naive, random, ppo:PATH or rllib:PATH (agents)",
     )
     add_build_arguments(p)
@@ -179,7 +179,7 @@ def register(subparsers) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="tasks other than fixation: a kwarg of the task's env, VALUE as JSON where it parses "
-        "(e.g. visual_latency_s=0.1, the paper's human figure, or trajectory=sinusoid); repeatable",
+        "(e.g. visual_latency_s=0.1, the paper's human figure, trajectory=sinusoid, perturbation=random); repeatable",
     )
     p.add_argument(
         "--episodes",
