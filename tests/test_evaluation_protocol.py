@@ -66,7 +66,10 @@ def test_random_actions_are_much_worse_than_a_controller():
 
 
 def test_unknown_policies_get_a_clear_error():
-    with pytest.raises(ValueError, match="homography, homography-pursuit, naive, random, ppo:PATH"):
+    with pytest.raises(
+        ValueError,
+        match="homography, homography-pursuit, homography-search, homography-stabilize, naive, random, ppo:PATH",
+    ):
         make_policy("pid", env=None)
     with pytest.raises(ValueError, match="needs the path of a trained agent"):
         make_policy("ppo:", env=None)

@@ -27,11 +27,20 @@ def test_every_registered_name_resolves(group):
 
 
 def test_the_project_registers_its_policies_commands_and_backends():
-    assert policy_names() == ("homography", "homography-pursuit", "naive", "random", "ppo:PATH", "rllib:PATH")
+    assert policy_names() == (
+        "homography",
+        "homography-pursuit",
+        "homography-search",
+        "homography-stabilize",
+        "naive",
+        "random",
+        "ppo:PATH",
+        "rllib:PATH",
+    )
     assert backends.backend_names() == ("hardware", "mujoco")
     commands = set(registry.names(registry.COMMANDS))
-    assert commands == {"bench", "calibrate", "demo", "emulator", "evaluate", "identify", "render", "train"}
-    assert task_names() == ("fixation", "none", "pursuit")
+    assert commands == {"bench", "calibrate", "demo", "emulator", "evaluate", "identify", "record", "render", "train"}
+    assert task_names() == ("fixation", "none", "pursuit", "search", "stabilize")
 
 
 def test_each_task_names_a_registered_baseline_policy_and_metrics_it_computes():
