@@ -6,7 +6,8 @@ optical axis), with a green ring where the target truly is in each image (ground
 the head offers simulation access; the detection otherwise) and a line of text: the episode,
 the time and each eye's error. Frames are written at 60 fps by OpenCV's `VideoWriter`, so a
 60 Hz task plays in real time; a saccade-level step (fixation) shows its settled view for as
-many frames as the step took ticks. Recording changes nothing in the episode (`capture_aside`).
+many frames as the step took ticks; each episode's last frame is held a while (`hold_s`) so
+that a fixation's half second shows. Recording changes nothing in the episode (`capture_aside`).
 """
 
 from __future__ import annotations
@@ -64,7 +65,9 @@ def annotated_frame(images: dict, targets: dict, caption: str) -> np.ndarray:
     for cam in CAMERAS:
         img = np.ascontiguousarray(images[cam]).copy()
         pixel = targets.get(cam)
-        if pixel is not None and np.all(np.isfinite(pixel)):
+        h, w = img.shape[:2]
+        near = pixel is not None and np.all(np.isfinite(pixel)) and -w <= pixel[0] <= 2 * w and -h <= pixel[1] <= 2 * h
+        if near:  # (far outside the image there is nothing to draw, and OpenCV takes no huge coordinates)
             centre = (int(round(float(pixel[0]))), int(round(float(pixel[1]))))
             cv2.circle(img, centre, ring_radius(img.shape[1]), TARGET_RGB, 2, lineType=cv2.LINE_AA)
         marked[cam] = img
@@ -111,9 +114,12 @@ def frame_size(image_size: tuple[int, int]) -> tuple[int, int]:
     return 2 * int(image_size[0]) + 4, int(image_size[1])
 
 
-def record_episodes(env, policy, video: VideoFile, *, episodes: int = 1, seed: int = 0, progress: bool = True) -> dict:
-    """Run `episodes` seeded episodes (the seeds `dijit evaluate` gives them) into `video` and
-    finish it (abandon it on failure). Returns {path, frames, size, episodes}."""
+def record_episodes(
+    env, policy, video: VideoFile, *, episodes: int = 1, seed: int = 0, hold_s: float = 0.0, progress: bool = True
+) -> dict:
+    """Run `episodes` seeded episodes (the seeds `dijit evaluate` gives them) into `video`, each
+    episode's last frame held `hold_s` longer, and finish it (abandon it on failure).
+    Returns {path, frames, size, episodes}."""
     from tqdm.auto import tqdm
 
     from dijit_gym.evaluation.episodes import episode_seed
@@ -146,6 +152,7 @@ def record_episodes(env, policy, video: VideoFile, *, episodes: int = 1, seed: i
                 frame = annotated_frame(capture_aside(head), target_pixels(env), caption)
                 video.write(frame, repeat=max(1, head.state.tick - before))
                 if terminated or truncated:
+                    video.write(frame, repeat=round(hold_s * TICK_HZ))
                     break
             if limit:
                 bar.update(limit - steps)

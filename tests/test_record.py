@@ -43,9 +43,10 @@ def test_the_video_shows_both_eyes_each_tick_with_the_ring_on_the_true_target(tm
     out = tmp_path / "clips" / "pursuit.mp4"
     argv = ["record", "--task", "pursuit", "--policy", "naive", "--out", str(out), "--no-progress"]
     assert main([*argv, "--image-size", f"{SIZE[0]}x{SIZE[1]}"]) == 0
-    assert "181 frames" in capsys.readouterr().out
-    frames = _frames(out)
-    assert len(frames) == 181 and frames[0].shape == (SIZE[1], 2 * SIZE[0] + 4, 3)
+    assert "211 frames" in capsys.readouterr().out
+    frames = _frames(out)  # reset + 180 ticks, the last held for the default 0.5 s
+    assert len(frames) == 181 + 30 and frames[0].shape == (SIZE[1], 2 * SIZE[0] + 4, 3)
+    assert np.abs(frames[-1].astype(int) - frames[-30].astype(int)).mean() < 1.0  # held (mp4v is lossy)
     assert frame_size(SIZE) == (frames[0].shape[1], frames[0].shape[0])
     assert not list(out.parent.glob(".*partial*"))  # written beside, renamed into place
     # The same seeded episode again (recording changed nothing in it): where the target truly was.
@@ -95,6 +96,7 @@ def test_each_container_is_written_by_this_opencv(tmp_path, suffix):
         (["--task", "pursuit", "--policy", "greedy"], "unknown policy 'greedy'"),
         (["--task", "none", "--policy", "random"], "task 'none' has no target to record"),
         (["--task", "pursuit", "--policy", "random", "--episodes", "0"], "--episodes must be >= 1"),
+        (["--task", "pursuit", "--policy", "random", "--hold-s", "-1"], "--hold-s must be in [0, 10] seconds"),
     ],
 )
 def test_bad_input_fails_in_one_line_before_any_env_is_built(tmp_path, capsys, monkeypatch, argv, needle):
@@ -108,6 +110,32 @@ def test_bad_input_fails_in_one_line_before_any_env_is_built(tmp_path, capsys, m
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1
     assert [p.name for p in tmp_path.iterdir()] == ["folder.mp4"]  # nothing written
+
+
+def test_saccade_steps_last_as_many_frames_as_their_ticks(tmp_path):
+    """Search steps by saccades: each step's settled view lasts as many 60 Hz frames as it took ticks."""
+    from dijit_gym.recording import record_episodes
+
+    env = gym.make("Dijit/Search-v1", image_size=(64, 48), build_seed=0)
+    try:
+        policy = make_policy("random", env, seed=0)
+        video = VideoFile(tmp_path / "search.avi", frame_size((64, 48)))
+        result = record_episodes(env, policy, video, progress=False)
+        replay = make_policy("random", env, seed=0)
+        obs, _ = env.reset(seed=episode_seed(0, 0))
+        tick0, start, steps = env.unwrapped.head.state.tick, np.ones(1, bool), 0
+        while True:
+            action, _ = replay.predict(obs, episode_start=start)
+            start = np.zeros(1, bool)
+            obs, _, terminated, truncated, _ = env.step(action)
+            steps += 1
+            if terminated or truncated:
+                break
+        ticks = env.unwrapped.head.state.tick - tick0
+    finally:
+        env.close()
+    assert ticks > 3 * steps  # a saccade settles over several ticks
+    assert result["frames"] == 1 + ticks == len(_frames(tmp_path / "search.avi"))
 
 
 def test_a_recording_that_fails_leaves_no_video(tmp_path):

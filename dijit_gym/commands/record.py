@@ -31,6 +31,13 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="run.mp4", metavar="FILE", help="video file, .mp4 or .avi (default run.mp4)")
     p.add_argument("--episodes", type=int, default=1, metavar="N", help="episodes to record (default 1)")
     p.add_argument("--seed", type=int, default=0, help="episode seed, as for `dijit evaluate` (default 0)")
+    p.add_argument(
+        "--hold-s",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="how long each episode's last frame stays on screen, seconds (default 0.5)",
+    )
     add_build_arguments(p)
     p.add_argument("--calibration", default=None, metavar="PATH", help="calibration file for the homography baselines")
     p.add_argument(
@@ -54,6 +61,8 @@ def run(args) -> int:
     registry.find(registry.POLICIES, policy, "policy")  # an unknown name fails before the env is built
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if not 0 <= args.hold_s <= 10:
+        raise ValueError(f"--hold-s must be in [0, 10] seconds, got {args.hold_s}")
     if task.env_name == "Dijit/Head":
         raise ValueError("task 'none' has no target to record; choose a task with one")
     build = build_of(args)
@@ -71,7 +80,9 @@ def run(args) -> int:
         except BaseException:
             video.abandon()
             raise
-        result = record_episodes(env, pol, video, episodes=args.episodes, seed=args.seed, progress=progress)
+        result = record_episodes(
+            env, pol, video, episodes=args.episodes, seed=args.seed, hold_s=args.hold_s, progress=progress
+        )
     finally:
         env.close()
     w, h = result["size"]
