@@ -88,8 +88,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
         help="train a PPO agent (stable-baselines3, or Ray RLlib with --engine rllib) on a task",
-        description="Train PPO on Dijit/Fixation-v1 (--task pursuit: Dijit/Pursuit-v1, --task stabilize: "
-        "Dijit/Stabilize-v1; --env: any Dijit/* id) and "
+        description="Train PPO on Dijit/Fixation-v1 (--task pursuit, stabilize or search: Dijit/Pursuit-v1, "
+        "Dijit/Stabilize-v1, Dijit/Search-v1; --env: any Dijit/* id) and "
         "save model.zip, vecnormalize.pkl and config.json (--engine rllib: policy.pt and config.json) in --out. "
         "Defaults: the preset of --agent and --task (agents/presets.py, docs/agents.md).",
     )
