@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from pathlib import Path
 
 
 def _value(text: str):
@@ -29,12 +30,20 @@ def _assignment(text: str) -> tuple[str, object]:
 
 
 def _build(text: str):
-    if text == "nominal":
-        return text
+    from dijit_gym.sim.build import parse_build
+
     try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"a build is an integer seed or 'nominal', got {text!r}") from None
+        return parse_build(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).replace("--build must be", "a build is")) from None
+
+
+def _build_file(text: str) -> str:
+    if not text.lower().endswith(".json"):
+        raise argparse.ArgumentTypeError(
+            f"--build takes a build file (.json, `dijit identify` writes one), got {text!r}"
+        )
+    return text
 
 
 def _count(minimum: int):
@@ -108,7 +117,28 @@ def register(subparsers) -> None:
         default="single",
         help="one build (seed 0) or the distribution of builds 1-16, one per env (default: single)",
     )
-    builds.add_argument("--build-seeds", type=_build, nargs="+", metavar="N", help="explicit builds, cycled over envs")
+    builds.add_argument(
+        "--build-seeds",
+        type=_build,
+        nargs="+",
+        metavar="N",
+        help="explicit builds (seeds, nominal, build files), cycled over envs",
+    )
+    builds.add_argument(
+        "--build",
+        type=_build_file,
+        default=None,
+        metavar="FILE",
+        help="the twin of one unit: a build file (`dijit identify` writes one; docs/your_head.md)",
+    )
+    p.add_argument(
+        "--build-spread",
+        type=_amount,
+        default=None,
+        metavar="X",
+        help="with --build: each env trains on its own build, each identified parameter drawn within X times "
+        "its standard error (default 0: the identified build itself)",
+    )
     p.add_argument("--config", default=None, metavar="JSON", help="start from this config.json instead of the preset")
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the preset's)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the preset's)")
@@ -166,7 +196,8 @@ def config_from_args(args):
         "seed": args.seed,
         "torch_threads": args.torch_threads,
         "device": args.device,
-        "build_seeds": tuple(args.build_seeds) if args.build_seeds else None,
+        "build_seeds": (args.build,) if args.build else tuple(args.build_seeds) if args.build_seeds else None,
+        "build_spread": args.build_spread,
     }
     changes = {k: v for k, v in changes.items() if v is not None}
     for key, value in args.set:
@@ -218,11 +249,13 @@ def check_env_id(env_id: str) -> str:
 
 def run(args) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from agents.train import check_run_folder, check_torch_device, train
+    from agents.train import check_build_files, check_run_folder, check_torch_device, train
     from dijit_gym.atomic import staging_folder
 
     config = config_from_args(args)
     label = "single" if len(config.build_seeds) == 1 else "distribution"
+    if args.build:
+        label = Path(args.build).stem + (f"_spread{config.build_spread:g}" if config.build_spread else "")
     engine = "_rllib" if config.engine == "rllib" else ""
     name = f"{config.agent}_{label}" if config.task == "fixation" else f"{config.task}_{config.agent}_{label}"
     out = args.out or os.path.join("runs", name + engine)
@@ -232,6 +265,7 @@ def run(args) -> int:
             f"`dijit evaluate --task {config.task} --policy ppo:{out}`"
         )
     check_torch_device(config.device)
+    check_build_files(config)
     check_run_folder(out, args.overwrite)
     if config.engine == "rllib":
         from agents.ray_session import check_local_resources

@@ -18,6 +18,7 @@ import typing
 from pathlib import Path
 
 from agents.io import atomic_write_text
+from dijit_gym.sim.build_file import is_build_file
 
 FORMAT = "dijit-gym/ppo-agent"
 FORMAT_VERSION = 1
@@ -123,7 +124,11 @@ class AgentConfig:
     """One training run: the agent kind, its env, its builds, PPO's settings, the budget.
 
     `build_seeds`: the build of each training env, cycled over `n_envs` (one entry: one build;
-    several: a distribution of heads, each env its own unit); "nominal" is the ideal head.
+    several: a distribution of heads, each env its own unit); "nominal" is the ideal head, a path
+    ending in .json a build file (`dijit identify` writes one: the twin of one unit).
+    `build_spread`: with build files, each env trains on its own build drawn around the file's,
+    each observed parameter within `build_spread` times its standard error
+    (`dijit_gym.identify.spread`); 0 trains on the file's build itself.
     """
 
     agent: str = "features"
@@ -135,6 +140,7 @@ class AgentConfig:
     n_envs: int = 16
     vec_env: str = "dummy"  # in-process; "subproc" runs each env in its own process
     build_seeds: tuple = (0,)
+    build_spread: float = 0.0  # build files only: standard errors around the identified build
     # Training env: both saccades every episode (twice the data per reset); targets as near as the
     # protocol's 0.45 m (the env's default starts at 0.6 m).
     env_kwargs: dict = dataclasses.field(
@@ -179,8 +185,17 @@ class AgentConfig:
         if not self.build_seeds:
             raise ValueError("build_seeds needs at least one build (a seed or 'nominal')")
         for b in self.build_seeds:
-            if not (b == "nominal" or (isinstance(b, int) and not isinstance(b, bool) and b >= 0)):
-                raise ValueError(f"a build is a non-negative integer seed or 'nominal', got {b!r}")
+            if not (b == "nominal" or is_build_file(b) or (isinstance(b, int) and not isinstance(b, bool) and b >= 0)):
+                raise ValueError(
+                    f"a build is a non-negative integer seed, 'nominal' or a build file (.json), got {b!r}"
+                )
+        if not (math.isfinite(self.build_spread) and self.build_spread >= 0):
+            raise ValueError(f"build_spread must be a number >= 0 (standard errors), got {self.build_spread!r}")
+        if self.build_spread > 0 and not all(is_build_file(b) for b in self.build_seeds):
+            raise ValueError(
+                "build_spread draws builds around an identified one: every build must be a build file "
+                f"(dijit train --build FILE), got {list(self.build_seeds)}"
+            )
         reserved = sorted(set(self.env_kwargs) & set(RESERVED_ENV_KWARGS))
         if reserved:
             raise ValueError(f"env_kwargs may not set {reserved}: use agent, build_seeds or image_size")

@@ -1,7 +1,8 @@
 """Training and evaluation envs from SB3's own parts: Monitor, DummyVecEnv | SubprocVecEnv, VecNormalize.
 
 Each training env is one simulated unit: env i gets `config.build_seeds[i % len(build_seeds)]`, so
-a list of seeds trains over a distribution of heads.
+a list of seeds trains over a distribution of heads; with `build_spread`, env i gets its own build
+drawn around that build file's (`env_build`).
 """
 
 from __future__ import annotations
@@ -17,7 +18,20 @@ MONITOR_INFO_KEYS = ("left_error_deg", "right_error_deg")  # the last step's, pe
 
 
 def build_kwargs(build) -> dict:
-    return {"build": build} if isinstance(build, str) else {"build_seed": int(build)}
+    from dijit_gym.sim.build import BuildParams
+
+    return {"build": build} if isinstance(build, (str, BuildParams)) else {"build_seed": int(build)}
+
+
+def env_build(config: AgentConfig, rank: int):
+    """The build of training env `rank`: `build_seeds` cycled; with `build_spread`, a build drawn
+    around that build file's, seeded by the training seed and the rank."""
+    build = config.build_seeds[rank % len(config.build_seeds)]
+    if config.build_spread > 0:
+        from dijit_gym.identify.spread import build_around
+
+        return build_around(build, config.build_spread, [config.seed, rank])
+    return build
 
 
 def make_env(
@@ -73,8 +87,7 @@ def make_vec_env(config: AgentConfig, log_dir: str | None = None):
     (then VecTransposeImage'd for the pixels agent)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
-    builds = [config.build_seeds[i % len(config.build_seeds)] for i in range(config.n_envs)]
-    fns = [_env_fn(config, b, i, log_dir) for i, b in enumerate(builds)]
+    fns = [_env_fn(config, env_build(config, i), i, log_dir) for i in range(config.n_envs)]
     if config.vec_env == "subproc" and config.n_envs > 1:
         venv = SubprocVecEnv(fns, start_method="forkserver")
     else:

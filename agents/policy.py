@@ -185,6 +185,16 @@ def check_twin_version(config_path: Path, summary: dict, env) -> None:
             f"{config_path} says the agent was trained on twin version {trained}, this env's head is twin "
             f"version {current}; retrain it on this twin (`dijit train`)"
         )
+    # An agent trained on an identified twin: that build file's twin version too.
+    for path, record in (summary.get("build_files") or {}).items():
+        record = record if isinstance(record, dict) else {}
+        identified = record.get("twin_version")
+        if current is not None and identified != current:
+            raise AgentFileError(
+                f"{config_path} says the agent was trained on build file {path} (build {record.get('build_id')!r}), "
+                f"identified on twin version {identified!r}; this env's head is twin version {current}: identify "
+                "the unit again (`dijit identify`) and retrain on it (`dijit train --build FILE`)"
+            )
 
 
 def check_env_matches(config: AgentConfig, env) -> None:

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from agents.config import AgentConfig, save_config
 from agents.io import atomic_write_bytes
-from agents.train import CONFIG_NAME, build_ids, check_run_folder
+from agents.train import CONFIG_NAME, build_summary, check_build_files, check_run_folder
 from dijit_gym.atomic import folder_written_whole
 
 ENV_NAME = "dijit_gym_agent"
@@ -58,17 +58,17 @@ def make_rllib_env(context):
     """RLlib's env creator: the `agents.envs.make_env` env of this runner's next slot.
 
     Env runner w (1..R; 0 is the driver) makes envs (w - 1) * E .. w * E - 1 of the run, so env k
-    gets build `build_seeds[k % len(build_seeds)]`, as env k of the SB3 vector env does.
+    gets build `build_seeds[k % len(build_seeds)]` (`agents.envs.env_build`), as env k of the SB3 vector env does.
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from agents.envs import make_env
+    from agents.envs import env_build, make_env
 
     config = AgentConfig.from_dict(context["agent_config"])
     per_runner, worker = config.rllib.envs_per_runner, int(getattr(context, "worker_index", 0))
     slot = _envs_made[worker] % per_runner
     _envs_made[worker] += 1
     rank = max(worker - 1, 0) * per_runner + slot
-    return make_env(config, config.build_seeds[rank % len(config.build_seeds)], training=True)
+    return make_env(config, env_build(config, rank), training=True)
 
 
 def lr_schedule(config: AgentConfig):
@@ -208,6 +208,7 @@ def train_rllib(
 
     if config.engine != "rllib":
         raise ValueError(f"train_rllib needs a config with engine 'rllib', got {config.engine!r}")
+    check_build_files(config)
     out_dir = check_run_folder(out_dir, overwrite)
     if address is None:
         check_local_resources(config.rllib)
@@ -262,8 +263,7 @@ def _train_in(config: AgentConfig, out_dir: Path, *, progress_bar: bool, tensorb
             "train_wall_s": round(wall_s, 2),
             "steps_per_s": round(steps / wall_s, 1),
             "final_episode_return_mean": row.get("episode_return_mean"),
-            "builds": [config.build_seeds[i % len(config.build_seeds)] for i in range(config.n_envs)],
-            "build_ids": build_ids(config.build_seeds),
+            **build_summary(config),
             "env_runner_nodes": nodes,
             "torch_threads": torch.get_num_threads(),
         }

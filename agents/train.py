@@ -158,6 +158,7 @@ def train(
     """Train `config` into `out_dir` (see the module docstring); returns the training summary.
     The device and the folder are checked before anything is created."""
     check_torch_device(config.device)
+    check_build_files(config)
     out_dir = check_run_folder(out_dir, overwrite)
     with folder_written_whole(out_dir, keep_on_error=True) as work:
         return _train_in(config, work, progress_bar=progress_bar, tensorboard=tensorboard, verbose=verbose)
@@ -214,8 +215,7 @@ def _train_in(config: AgentConfig, out_dir: Path, *, progress_bar: bool, tensorb
             "timesteps": int(model.num_timesteps),
             "train_wall_s": round(wall_s, 2),
             "steps_per_s": round(model.num_timesteps / wall_s, 1),
-            "builds": [config.build_seeds[i % len(config.build_seeds)] for i in range(config.n_envs)],
-            "build_ids": build_ids(config.build_seeds),
+            **build_summary(config),
             "device": str(model.device),
             "torch_threads": torch.get_num_threads(),
             "final_eval": eval_cb.history[-1] if eval_cb is not None and eval_cb.history else None,
@@ -235,6 +235,40 @@ def build_ids(builds) -> dict:
     from dijit_gym.sim.build import make_build
 
     return {str(b): make_build(b).build_id for b in builds}
+
+
+def check_build_files(config: AgentConfig) -> dict:
+    """Each build file the run trains on, checked (format, checksum, twin version; with a build
+    spread, its identification report) before anything is made: path -> its build id, checksum and
+    twin version. BuildFileError (a ValueError) in one line for a bad file."""
+    from dijit_gym.identify.spread import identified_errors
+    from dijit_gym.sim.build_file import build_file_record, is_build_file
+
+    records = {}
+    for build in config.build_seeds:
+        if is_build_file(build):
+            records[str(build)] = build_file_record(build)
+            if config.build_spread > 0:
+                identified_errors(build)
+    return records
+
+
+def build_summary(config: AgentConfig) -> dict:
+    """What the training summary records of the builds: each env's, their ids, the build files
+    (id, checksum, twin version: `agents.policy` checks them) and, with a build spread, the id of
+    each env's drawn build."""
+    from agents.envs import env_build
+    from dijit_gym.sim.build import make_build
+
+    out = {
+        "builds": [config.build_seeds[i % len(config.build_seeds)] for i in range(config.n_envs)],
+        "build_ids": build_ids(config.build_seeds),
+        "build_files": check_build_files(config),
+    }
+    if config.build_spread > 0:
+        out["build_spread"] = config.build_spread
+        out["env_build_ids"] = [make_build(env_build(config, i)).build_id for i in range(config.n_envs)]
+    return out
 
 
 def save_agent(model, config: AgentConfig, out_dir: Path, summary: dict | None = None) -> Path:

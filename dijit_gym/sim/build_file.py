@@ -70,9 +70,13 @@ def save_build(build: BuildParams, path: str | os.PathLike, *, identification: d
 
 def read_build_file(path: str | os.PathLike) -> dict:
     """The checked payload of a build file: build_id, twin_version, build, identification."""
+    return _read_checked(path)[1]
+
+
+def _read_checked(path: str | os.PathLike) -> tuple[dict, dict]:
     from dijit_gym.sim import TWIN_VERSION
 
-    _, payload = read_checked_json(
+    doc, payload = read_checked_json(
         path,
         what="build file",
         format_name=FORMAT_NAME,
@@ -87,7 +91,7 @@ def read_build_file(path: str | os.PathLike) -> dict:
             f"build file {path} was identified on twin version {payload.get('twin_version')!r}, this is twin "
             f"version {TWIN_VERSION}; identify it again (`dijit identify`) from a calibration on this twin"
         )
-    return payload
+    return doc, payload
 
 
 def load_build(path: str | os.PathLike) -> BuildParams:
@@ -103,6 +107,14 @@ def load_build(path: str | os.PathLike) -> BuildParams:
             "written with (written by another dijit-gym version?)"
         )
     return build
+
+
+def build_file_record(path: str | os.PathLike) -> dict:
+    """What a run made on a build file records of it (checked as `load_build` checks it): its
+    build id, checksum and twin version."""
+    build = load_build(path)
+    doc, payload = _read_checked(path)
+    return {"build_id": build.build_id, "sha256": doc["sha256"], "twin_version": payload["twin_version"]}
 
 
 def is_build_file(build) -> bool:
