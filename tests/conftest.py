@@ -1,6 +1,9 @@
 """Shared fixtures: MuJoCo renders offscreen through EGL on these machines."""
 
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -69,3 +72,23 @@ def pursuit_calibration(tmp_path_factory):
     path = tmp_path_factory.mktemp("pursuit_calibration") / "build0.json"
     save_calibration(cal, path)
     return cal, path
+
+
+REPO = Path(__file__).resolve().parents[1]  # subprocesses run the code under test
+
+
+def start_emulator(link_dir, seconds: float = 20, build: str = "nominal", size=None) -> subprocess.Popen:
+    """`dijit emulator` in its own process, on a real pty, running this tree's code; its first
+    stdout line is the port."""
+    cmd = [sys.executable, "-m", "hw_bridge.cli", "emulator", "--build", build]
+    cmd += ["--seconds", str(seconds), "--link-dir", str(link_dir)]
+    cmd += [] if size is None else ["--size", *map(str, size)]
+    env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(REPO))
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def run_dijit(*args, timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:
+    """`dijit ARGS` in its own process, running this tree's code."""
+    env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(REPO))
+    cmd = [sys.executable, "-m", "dijit_gym.cli", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout, **kwargs)

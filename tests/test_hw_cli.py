@@ -3,28 +3,15 @@ and `dijit evaluate --backend hardware --cameras twin` against it, as the README
 
 import json
 import os
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
-import dijit_gym
+from conftest import run_dijit as _dijit
+from conftest import start_emulator
 from hw_bridge import protocol as p
 from hw_bridge.cli import register
 from hw_bridge.transport import SerialTransport, TransportConfig
-
-REPO = Path(dijit_gym.__file__).resolve().parents[1]  # subprocesses run the code under test
-
-
-def start_emulator(link_dir, seconds: float = 20, build: str = "nominal", size=None) -> subprocess.Popen:
-    """`dijit emulator` in its own process, on a real pty, running this tree's code."""
-    cmd = [sys.executable, "-m", "hw_bridge.cli", "emulator", "--build", build]
-    cmd += ["--seconds", str(seconds), "--link-dir", str(link_dir)]
-    cmd += [] if size is None else ["--size", *map(str, size)]
-    env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(REPO))
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
 
 
 def test_emulator_command_serves_a_port_another_process_can_talk_to(tmp_path):
@@ -87,12 +74,6 @@ def test_an_emulator_killed_with_sigkill_leaves_a_stale_link_the_next_one_replac
     finally:
         second.terminate()
         second.wait(timeout=10)
-
-
-def _dijit(*args, **kwargs):
-    env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(REPO))
-    cmd = [sys.executable, "-m", "dijit_gym.cli", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300, **kwargs)
 
 
 @pytest.fixture
