@@ -2,12 +2,13 @@
 (build 3 standing in for a real head) on a real pty, calibrated with `dijit calibrate --backend
 hardware`, identified with `dijit identify`, an agent trained on the identified twin with
 `dijit train --build`, scored on the emulated head with `dijit evaluate --backend hardware`.
-About 2 minutes (slow)."""
+About 3 minutes (slow)."""
 
 import json
 
 import numpy as np
 import pytest
+
 from conftest import run_dijit, start_emulator
 
 pytest.importorskip("stable_baselines3")
