@@ -2,9 +2,10 @@
 
 For each build: the default sweep (5 deg steps, both cameras) at the given image size, then
 `identify()`. Recorded per build: identification wall time (target, issue 11: both cameras at
-most 60 s), per camera the reprojection RMS of the identified build beside the floor (the true
-build, board pose refitted, on the same observations; target: within 1.2x) and the design build's,
-and the share of observed parameters within one and within three reported standard errors of the
+most 60 s) and CPU time (this process's; on a shared machine the wall time counts others' work
+too), per camera the reprojection RMS of the identified build beside the floor (the true build,
+board pose refitted, on the same observations; target: within 1.2x) and the design build's, and
+the share of observed parameters within one and within three reported standard errors of the
 true ones (target: at least 90 % within their standard errors).
 
 Run: `MUJOCO_GL=egl .venv/bin/python benchmarks/bench_identify.py [--seeds 1 2 3] [--size 640 432]
@@ -37,7 +38,9 @@ def run_one(seed: int, size: tuple[int, int]) -> dict:
         t0 = time.perf_counter()
         cal = calibrate(head, progress=False)
         calibrate_s = time.perf_counter() - t0
+    cpu0 = time.process_time()
     result = identify(cal.observations, size, progress=False)
+    identify_cpu_s = time.process_time() - cpu0  # this process's CPU time: less swayed by a shared machine
     floor = reprojection_rms(cal.observations, size, true)
     truth = dict(zip([p.name for p in PARAMETERS], to_vector(true)))
     observed = [p for p in result.parameters if p.observed]
@@ -46,6 +49,7 @@ def run_one(seed: int, size: tuple[int, int]) -> dict:
         "build_seed": seed,
         "calibrate_s": round(calibrate_s, 2),
         "identify_s": round(result.duration_s, 2),
+        "identify_cpu_s": round(identify_cpu_s, 2),
         "rms_px": {k: round(v, 3) for k, v in result.rms_px.items()},
         "floor_rms_px": {k: round(v, 3) for k, v in floor.items()},
         "design_rms_px": {k: round(v, 3) for k, v in result.design_rms_px.items()},
