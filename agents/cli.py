@@ -136,8 +136,8 @@ def register(subparsers) -> None:
         type=_amount,
         default=None,
         metavar="X",
-        help="with --build: each env trains on its own build, each identified parameter drawn within X times "
-        "its standard error (default 0: the identified build itself)",
+        help="with --build: each env trains on its own build, each observed parameter drawn about its identified "
+        "value with X times its standard error as sigma, seeded (default 0: the identified build itself)",
     )
     p.add_argument("--config", default=None, metavar="JSON", help="start from this config.json instead of the preset")
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the preset's)")
