@@ -172,7 +172,9 @@ class SimHead(Head):
         self._applied = start.copy()
         self._pending: list[tuple[int, np.ndarray, np.ndarray]] = []
         self._tick = 0
-        self._imus = {cam: ImuModel(self.rng, noise=self._imu_noise, white_noise_deg=self._imu_white_noise_deg) for cam in CAMERAS}
+        self._imus = {
+            cam: ImuModel(self.rng, noise=self._imu_noise, white_noise_deg=self._imu_white_noise_deg) for cam in CAMERAS
+        }
         self.scene.hide_target()
         self.scene.show_board(False)
         self._update_head_joints()
