@@ -103,6 +103,7 @@ BANDS = {
     "ppo.held_out.*.*.primary_mean_deg": (1.5, 5.0),
     "ppo.train_wall_s_mean": (60, 1200),
     "ablations.*.*.primary_mean_deg": (0.5, 1.6),
+    "ablations.backlash_off.homography.*.primary_mean_deg": (0.5, 1.6),
     "ablations.*.*.corrective_mean_deg": (0.4, 1.4),
     "ablations.*.train_wall_s": (60, 1800),
     "demo.total_s": (60, 1500),
@@ -299,56 +300,76 @@ def ppo(work: Path) -> dict:
     }
 
 
-# name -> (what changes in the agent's config, the head kwargs of its training and scoring env)
+# name -> (what changes in the agent's config, the head kwargs of its training and scoring env,
+# the causes of error switched off in build 0 for training and scoring: benchmarks/error_budget.py)
 ABLATIONS = {
-    "imu_noise_x100": ({}, {"imu_white_noise_deg": 1.0}),  # the estimate is 0.01 deg (dijit_gym/sim/imu.py)
-    "imu_hidden": ({"observe": ("target_offset", "target_visible", "motors")}, {}),
+    "imu_noise_x100": ({}, {"imu_white_noise_deg": 1.0}, ()),  # the estimate is 0.01 deg (dijit_gym/sim/imu.py)
+    "imu_hidden": ({"observe": ("target_offset", "target_visible", "motors")}, {}, ()),
+    "backlash_off": ({}, {}, ("backlash",)),
 }
 
 
 def ablations(work: Path) -> dict:
+    out = {name: ablation(name, work) for name in ABLATIONS}
+    out["reference"] = "ppo.per_seed.0: the same config and seed, build 0 as drawn, every feature, the default IMU"
+    out["command"] = "python benchmarks/figures.py --only ablations  (each: 100k saccades, seed 0, build 0)"
+    return out
+
+
+def ablation(name: str, work: Path) -> dict:
+    """One ablation: train the ppo section's seed-0 agent with one change, score it on build 0 so
+    changed (and, where the head itself changed, the homography controller calibrated on it)."""
     import dataclasses
+
+    from error_budget import without
 
     import agents
     from agents.compare import agent_env_kwargs
     from dijit_gym.evaluation.evaluate import evaluate
+    from dijit_gym.sim.build import BuildParams
+    from dijit_gym.sim.build_file import save_build
 
-    out = {}
-    for name, (changes, head_kwargs) in ABLATIONS.items():
-        base = agents.preset("features")
-        env_kwargs = {**base.env_kwargs, **({"head_kwargs": head_kwargs} if head_kwargs else {})}
-        config = dataclasses.replace(
-            base,
-            build_seeds=(0,),
-            total_timesteps=PPO_TIMESTEPS,
-            seed=0,
-            eval_freq=0,
-            checkpoint_freq=0,
-            env_kwargs=env_kwargs,
-            **changes,
-        )
-        run_dir = work / f"ablation_{name}"
-        summary = agents.train(config, run_dir, progress_bar=False, tensorboard=False)
-        scoring = {**agent_env_kwargs(config), **({"head_kwargs": dict(head_kwargs)} if head_kwargs else {})}
+    changes, head_kwargs, causes_off = ABLATIONS[name]
+    build = 0
+    if causes_off:
+        variant = without(BuildParams.from_seed(0), causes_off, f"no-{'-'.join(causes_off)}")
+        build = str(save_build(variant, work / f"build0_{name}.json"))
+    base = agents.preset("features")
+    config = dataclasses.replace(
+        base,
+        build_seeds=(build,),
+        total_timesteps=PPO_TIMESTEPS,
+        seed=0,
+        eval_freq=0,
+        checkpoint_freq=0,
+        env_kwargs={**base.env_kwargs, **({"head_kwargs": head_kwargs} if head_kwargs else {})},
+        **changes,
+    )
+    run_dir = work / f"ablation_{name}"
+    summary = agents.train(config, run_dir, progress_bar=False, tensorboard=False)
+    scoring = {**agent_env_kwargs(config), **({"head_kwargs": dict(head_kwargs)} if head_kwargs else {})}
+    policies = [(f"ppo:{run_dir}", "agent", scoring)] + ([("homography", "homography", {})] if causes_off else [])
+    result = {"train_wall_s": summary["train_wall_s"]}
+    for policy, key, env_kwargs in policies:
         report, _ = evaluate(
-            f"ppo:{run_dir}",
-            build=0,
-            out_dir=work / f"ablation_{name}_report",
+            policy,
+            build=build,
+            out_dir=work / f"ablation_{name}_{key}",
             config=_protocol(),
-            env_kwargs=scoring,
+            env_kwargs=env_kwargs,
             progress=False,
         )
-        eyes = report["eyes"]
-        out[name] = {
-            "train_wall_s": summary["train_wall_s"],
-            **{
-                cam: {f"{s}_mean_deg": round(float(eyes[cam][s]["mean_deg"]), 6) for s in ("primary", "corrective")}
-                for cam in EYES
-            },
+        figures = {
+            cam: {
+                f"{s}_mean_deg": round(float(report["eyes"][cam][s]["mean_deg"]), 6) for s in ("primary", "corrective")
+            }
+            for cam in EYES
         }
-    out["reference"] = "ppo.per_seed.0: the same config and seed with every feature and the default IMU"
-    out["command"] = "python benchmarks/figures.py --only ablations  (each: 100k saccades, seed 0, build 0)"
-    return out
+        if key == "agent":
+            result.update(figures)
+        else:
+            result[key] = figures
+    return result
 
 
 def demo(work: Path) -> dict:
@@ -546,6 +567,7 @@ def ppo_table(f: dict, controller: dict) -> str:
 ABLATION_LABELS = {
     "imu_noise_x100": "its IMUs' white noise raised a hundredfold (1 deg per reading), in training and scoring",
     "imu_hidden": "its IMUs hidden (`observe` without `imu`)",
+    "backlash_off": "build 0 without backlash (`backlash_deg` 0), in training and scoring",
 }
 
 
@@ -553,18 +575,19 @@ def ablation_table(f: dict, ppo_f: dict, controller: dict) -> str:
     seed0 = ppo_f["per_seed"]["0"]["0"]
     homography = controller["homography"]["0"]
     rows = [
-        "| features agent, build 0, 100k saccades, seed 0 | primary | after corrective |",
-        "|---|---|---|",
-        f"| as trained (the ppo section's seed 0) | {_pair(seed0, 'primary')} | {_pair(seed0, 'corrective')} |",
+        "| features agent, build 0, 100k saccades, seed 0 | primary | after corrective "
+        "| homography on that head, primary |",
+        "|---|---|---|---|",
+        f"| as trained (the ppo section's seed 0) | {_pair(seed0, 'primary')} | {_pair(seed0, 'corrective')} "
+        f"| {_pair(homography, 'primary_mean_deg')} |",
     ]
-    rows += [
-        f"| {label} | {_pair(f[name], 'primary_mean_deg')} | {_pair(f[name], 'corrective_mean_deg')} |"
-        for name, label in ABLATION_LABELS.items()
-    ]
-    rows.append(
-        f"| homography controller, calibrated (controller table) | {_pair(homography, 'primary_mean_deg')} "
-        f"| {_pair(homography, 'corrective_mean_deg')} |"
-    )
+    for name, label in ABLATION_LABELS.items():
+        r = f[name]
+        own = r.get("homography", homography)  # the IMU's changes leave the homography's head as it was
+        rows.append(
+            f"| {label} | {_pair(r, 'primary_mean_deg')} | {_pair(r, 'corrective_mean_deg')} "
+            f"| {_pair(own, 'primary_mean_deg')} |"
+        )
     return "\n".join(rows)
 
 
@@ -653,8 +676,7 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     ]
     readme["hardware link"] = hardware_link_text(figures["hardware_link"])
     agents_md = {"ppo seeds": seeds, "training bench": "\n".join(rows)}
-    if "ablations" in figures:
-        agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, figures["controller"])
+    agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, figures["controller"])
     hardware_md = {"line noise table": line_noise_table(figures["line_noise"])}
     return (
         {name: ("README.md", text) for name, text in readme.items()}
