@@ -109,7 +109,8 @@ BANDS = {
     "demo.total_s": (60, 2400),  # loaded machines: 25 min at a load average of 10
     "hardware_link.calibrate_s": (5, 300),
     "hardware_link.evaluate_s": (20, 900),
-    "hardware_link.homography.*.primary_mean_deg": (0.9, 1.45),
+    # build 3 over the link: the left eye 0.45 deg worse than in simulation on twin version 1 (README)
+    "hardware_link.homography.*.primary_mean_deg": (0.9, 1.7),
     "line_noise.after.host_to_device.link_timeouts": (0, 0),
     "line_noise.after.*.tick_latency_ms.p50": (10, 30),
     "line_noise.before.host_to_device.link_timeouts": (2, 40),
