@@ -31,6 +31,7 @@ from collections import deque
 
 import numpy as np
 
+from baselines.frame_batch import frame_batch
 from baselines.homography.calibration_file import Calibration
 from baselines.homography.mapping import SaccadeMapping
 from baselines.homography.pursuit import COMMAND_DELAY_TICKS
@@ -90,25 +91,14 @@ class HomographyStabilizePolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """One observation or a batch; `state` counts each env's ticks (SB3's recurrent slot)."""
-        target_px = np.asarray(observation["target_px"], dtype=np.float64)
-        batched = target_px.ndim == 3
-        n = len(target_px) if batched else 1
-        target_px = target_px.reshape(n, 2, 2)
-        visible = np.asarray(observation["target_visible"], dtype=np.float64).reshape(n, 2)
-        motors = np.asarray(observation["motors"], dtype=np.float64).reshape(n, -1)
-        imu = np.asarray(observation["imu"], dtype=np.float64).reshape(n, 2, 3)
-        ticks = np.zeros(n, np.int64) if state is None else np.asarray(state, np.int64).reshape(n).copy()
-        starts = np.ones(n, bool) if state is None else np.zeros(n, bool)
-        if episode_start is not None:
-            starts |= np.asarray(episode_start, dtype=bool).reshape(n)
-        ticks[starts] = 0
+        f = frame_batch(observation, state, episode_start)
         actions = []
-        for b in range(n):
-            current = np.rint(motors[b]).astype(np.int64)
-            command = self.motor_command(b, target_px[b], visible[b], current, imu[b], bool(starts[b]))
+        for b in range(f.n):
+            current = np.rint(f.motors[b]).astype(np.int64)
+            command = self.motor_command(b, f.target_px[b], f.visible[b], current, f.imu[b], bool(f.starts[b]))
             actions.append(self.action_mapping.to_action(command, current))
         action = np.stack(actions)
-        return (action if batched else action[0]), ticks + 1
+        return (action if f.batched else action[0]), f.ticks + 1
 
     def motor_command(self, env_index: int, target_px, visible, current: np.ndarray, imu, start: bool) -> np.ndarray:
         """The 9-motor command from this tick's observation (the neck's part is the task's)."""
