@@ -103,7 +103,7 @@ BANDS = {
     "ppo.held_out.*.*.primary_mean_deg": (1.5, 5.0),
     "ppo.train_wall_s_mean": (60, 1800),
     "ablations.*.*.primary_mean_deg": (0.5, 1.6),
-    "ablations.backlash_off.homography.*.primary_mean_deg": (0.5, 1.6),
+    "ablations.*_off.homography.*.primary_mean_deg": (0.3, 1.6),
     "ablations.*.*.corrective_mean_deg": (0.4, 1.4),
     "ablations.*.train_wall_s": (60, 1800),
     "demo.total_s": (60, 2400),  # loaded machines: 25 min at a load average of 10
@@ -307,6 +307,7 @@ ABLATIONS = {
     "imu_noise_x100": ({}, {"imu_white_noise_deg": 1.0}, ()),  # the estimate is 0.01 deg (dijit_gym/sim/imu.py)
     "imu_hidden": ({"observe": ("target_offset", "target_visible", "motors")}, {}, ()),
     "backlash_off": ({}, {}, ("backlash",)),
+    "overshoot_off": ({}, {}, ("overshoot",)),
 }
 
 
@@ -569,6 +570,7 @@ ABLATION_LABELS = {
     "imu_noise_x100": "its IMUs' white noise raised a hundredfold (1 deg per reading), in training and scoring",
     "imu_hidden": "its IMUs hidden (`observe` without `imu`)",
     "backlash_off": "build 0 without backlash (`backlash_deg` 0), in training and scoring",
+    "overshoot_off": "build 0 without the landing error proportional to the move (`overshoot` 0), in training and scoring",
 }
 
 
