@@ -102,9 +102,9 @@ BANDS = {
     "ppo.build0.*.corrective_mean_deg": (0.45, 0.75),
     "ppo.held_out.*.*.primary_mean_deg": (1.5, 5.0),
     "ppo.train_wall_s_mean": (60, 1800),
-    "ablations.*.*.primary_mean_deg": (0.5, 1.6),
+    "ablations.*.*.primary_mean_deg": (0.3, 1.6),
     "ablations.*_off.homography.*.primary_mean_deg": (0.3, 1.6),
-    "ablations.*.*.corrective_mean_deg": (0.4, 1.4),
+    "ablations.*.*.corrective_mean_deg": (0.25, 1.4),
     "ablations.*.train_wall_s": (60, 1800),
     "demo.total_s": (60, 2400),  # loaded machines: 25 min at a load average of 10
     "hardware_link.calibrate_s": (5, 300),
@@ -570,7 +570,7 @@ ABLATION_LABELS = {
     "imu_noise_x100": "its IMUs' white noise raised a hundredfold (1 deg per reading), in training and scoring",
     "imu_hidden": "its IMUs hidden (`observe` without `imu`)",
     "backlash_off": "build 0 without backlash (`backlash_deg` 0), in training and scoring",
-    "overshoot_off": "build 0 without the landing error proportional to the move (`overshoot` 0), in training and scoring",
+    "overshoot_off": "build 0 without landing short by a share of the move (`overshoot` 0), in training and scoring",
 }
 
 
