@@ -25,9 +25,9 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from gymnasium import spaces
 
-from dijit_gym.envs.targets import TargetDistribution
+from dijit_gym.envs.targets import TargetDistribution, gaze_basis
 from dijit_gym.envs.validation import check_target_spec
-from dijit_gym.head import CAMERAS, MOTOR_NAMES, Head
+from dijit_gym.head import CAMERAS, MOTOR_NAMES, Head, simulation_access
 
 PER = ("episode", "trial")
 BETTER = ("lower", "higher")
@@ -77,6 +77,34 @@ class TaskSpec:
     def env_id(self) -> str:
         """The newest registered version of `env_name` (e.g. Dijit/Pursuit-v1)."""
         return latest_env_id(self.env_name)
+
+
+def require_simulation(head: Head, task: str, why: str):
+    """The head's simulation access, or RuntimeError naming what `task` needs it for (`why`)."""
+    access = simulation_access(head)
+    if access is None:
+        raise RuntimeError(
+            f"task {task!r} {why}, which needs simulation access (the simulated head, or a hardware head "
+            "on `dijit emulator`); on a real head use task 'fixation'"
+        )
+    return access
+
+
+def check_target_keys(task: str, spec, keys: Sequence[str]) -> dict:
+    """A copy of a task's `target` reset option; TypeError unless a dict, ValueError on keys not in `keys`."""
+    if not isinstance(spec, dict):
+        raise TypeError(f"reset option 'target' for task {task!r} must be a dict with keys from {tuple(keys)}")
+    unknown = sorted(set(map(str, spec)) - set(keys))
+    if unknown:
+        raise ValueError(f"unknown target keys {unknown} for task {task!r}; allowed: {', '.join(keys)}")
+    return dict(spec)
+
+
+def cyclopean_gaze(sim) -> tuple:
+    """(gaze basis: forward, right, up of both eyes' mean optical axis; the point midway between
+    the optical centres) of a simulated head now."""
+    (rot_l, centre_l), (rot_r, centre_r) = sim.camera_pose("left"), sim.camera_pose("right")
+    return gaze_basis(rot_l[:, 2] + rot_r[:, 2], -(rot_l[:, 1] + rot_r[:, 1])), (centre_l + centre_r) / 2
 
 
 def latest_env_id(env_name: str) -> str:

@@ -75,10 +75,18 @@ import math
 import numpy as np
 
 from dijit_gym.camera_model import angle_from_center
-from dijit_gym.envs.targets import DEPTH_RANGE_M, gaze_basis, rotate_towards
+from dijit_gym.envs.targets import DEPTH_RANGE_M, rotate_towards
 from dijit_gym.envs.validation import check_choice, check_range, check_real
-from dijit_gym.head import CAMERAS, TICK_HZ, Head, simulation_access
-from dijit_gym.tasks.base import EnvSettings, Metric, Task, TaskSpec
+from dijit_gym.head import CAMERAS, TICK_HZ, Head
+from dijit_gym.tasks.base import (
+    EnvSettings,
+    Metric,
+    Task,
+    TaskSpec,
+    check_target_keys,
+    cyclopean_gaze,
+    require_simulation,
+)
 from dijit_gym.tasks.fixation import EYE_MOTORS
 from dijit_gym.tasks.latency import (  # noqa: F401  (HUMAN_LATENCY_S, MAX_LATENCY_S: documented here)
     DEFAULT_LATENCY_S,
@@ -157,12 +165,7 @@ class PursuitTask(Task):
     # ---- Task hooks -----------------------------------------------------------------------
     def check_target_option(self, spec) -> dict:
         """reset(options={"target": {...}}): any of `TARGET_KEYS`, each checked."""
-        if not isinstance(spec, dict):
-            raise TypeError(f"reset option 'target' for task 'pursuit' must be a dict with keys from {TARGET_KEYS}")
-        unknown = sorted(set(map(str, spec)) - set(TARGET_KEYS))
-        if unknown:
-            raise ValueError(f"unknown target keys {unknown} for task 'pursuit'; allowed: {', '.join(TARGET_KEYS)}")
-        out = dict(spec)
+        out = check_target_keys("pursuit", spec, TARGET_KEYS)
         if "kind" in out:
             check_choice("target kind", out["kind"], KINDS)
         checks = {
@@ -179,17 +182,8 @@ class PursuitTask(Task):
         return out
 
     def reset(self, head: Head, rng: np.random.Generator, target: dict | None, start: str) -> tuple[str, dict, dict]:
-        access = simulation_access(head)
-        if access is None:
-            raise RuntimeError(
-                "task 'pursuit' moves the target, which needs simulation access (the simulated head, or a "
-                "hardware head on `dijit emulator`); on a real head use task 'fixation'"
-            )
-        self._access = access
-        sim = access.head
-        (rot_l, centre_l), (rot_r, centre_r) = sim.camera_pose("left"), sim.camera_pose("right")
-        self._basis = gaze_basis(rot_l[:, 2] + rot_r[:, 2], -(rot_l[:, 1] + rot_r[:, 1]))
-        self._eyes = (centre_l + centre_r) / 2
+        self._access = require_simulation(head, "pursuit", "moves the target")
+        self._basis, self._eyes = cyclopean_gaze(self._access.head)
         self.trajectory = self.ranges.draw(rng, EPISODE_TICKS / TICK_HZ, target)
         self._tick = 0
         self._move_target()

@@ -58,8 +58,15 @@ import numpy as np
 from dijit_gym.camera_model import angle_from_center
 from dijit_gym.envs.targets import DEPTH_RANGE_M
 from dijit_gym.envs.validation import check_real
-from dijit_gym.head import CAMERAS, MOTOR_INDEX, Head, simulation_access
-from dijit_gym.tasks.base import EnvSettings, Metric, Task, TaskSpec
+from dijit_gym.head import CAMERAS, MOTOR_INDEX, Head
+from dijit_gym.tasks.base import (
+    EnvSettings,
+    Metric,
+    Task,
+    TaskSpec,
+    check_target_keys,
+    require_simulation,
+)
 from dijit_gym.tasks.fixation import EYE_MOTORS, NECK_MOTORS
 
 EPISODE_STEPS = 24  # the registered time limit, saccades
@@ -100,11 +107,7 @@ class SearchTask(Task):
 
     # ---- Task hooks -----------------------------------------------------------------------
     def check_target_option(self, spec) -> dict:
-        if not isinstance(spec, dict):
-            raise TypeError(f"reset option 'target' for task 'search' must be a dict with keys from {TARGET_KEYS}")
-        unknown = sorted(set(map(str, spec)) - set(TARGET_KEYS))
-        if unknown:
-            raise ValueError(f"unknown target keys {unknown} for task 'search'; allowed: {', '.join(TARGET_KEYS)}")
+        spec = check_target_keys("search", spec, TARGET_KEYS)
         limits = {
             "yaw_deg": (-SEARCH_YAW_DEG, SEARCH_YAW_DEG),
             "elevation_deg": (-SEARCH_ELEVATION_DEG, SEARCH_ELEVATION_DEG),
@@ -113,13 +116,7 @@ class SearchTask(Task):
         return {key: check_real(f"target {key}", value, *limits[key]) for key, value in spec.items()}
 
     def reset(self, head: Head, rng: np.random.Generator, target: dict | None, start: str) -> tuple[str, dict, dict]:
-        access = simulation_access(head)
-        if access is None:
-            raise RuntimeError(
-                "task 'search' places the marker out of view, which needs simulation access (the simulated "
-                "head, or a hardware head on `dijit emulator`); on a real head use task 'fixation'"
-            )
-        self._access = access
+        self._access = require_simulation(head, "search", "places the marker out of view")
         fixed = dict(target or {})
         for _ in range(100):
             u = rng.random(3).tolist()

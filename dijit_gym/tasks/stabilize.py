@@ -78,10 +78,18 @@ import math
 import numpy as np
 
 from dijit_gym.camera_model import angle_from_center
-from dijit_gym.envs.targets import DEPTH_RANGE_M, gaze_basis
+from dijit_gym.envs.targets import DEPTH_RANGE_M
 from dijit_gym.envs.validation import check_choice, check_range, check_real
-from dijit_gym.head import CAMERAS, MOTOR_INDEX, TICK_HZ, Head, simulation_access
-from dijit_gym.tasks.base import EnvSettings, Metric, Task, TaskSpec
+from dijit_gym.head import CAMERAS, MOTOR_INDEX, TICK_HZ, Head
+from dijit_gym.tasks.base import (
+    EnvSettings,
+    Metric,
+    Task,
+    TaskSpec,
+    check_target_keys,
+    cyclopean_gaze,
+    require_simulation,
+)
 from dijit_gym.tasks.fixation import EYE_MOTORS, NECK_MOTORS
 from dijit_gym.tasks.latency import DEFAULT_LATENCY_S, DelayedVision, check_latency
 from dijit_gym.tasks.perturbations import KINDS, ONSET_S, Perturbation, PerturbationRanges
@@ -149,12 +157,7 @@ class StabilizeTask(Task):
     # ---- Task hooks -----------------------------------------------------------------------
     def check_target_option(self, spec) -> dict:
         """reset(options={"target": {...}}): any of `TARGET_KEYS`, each checked."""
-        if not isinstance(spec, dict):
-            raise TypeError(f"reset option 'target' for task 'stabilize' must be a dict with keys from {TARGET_KEYS}")
-        unknown = sorted(set(map(str, spec)) - set(TARGET_KEYS))
-        if unknown:
-            raise ValueError(f"unknown target keys {unknown} for task 'stabilize'; allowed: {', '.join(TARGET_KEYS)}")
-        out = dict(spec)
+        out = check_target_keys("stabilize", spec, TARGET_KEYS)
         if "kind" in out:
             check_choice("target kind", out["kind"], KINDS)
         for key, (lo, hi) in {"depth_m": DEPTH_RANGE_M, **LIMITS}.items():
@@ -163,20 +166,12 @@ class StabilizeTask(Task):
         return out
 
     def reset(self, head: Head, rng: np.random.Generator, target: dict | None, start: str) -> tuple[str, dict, dict]:
-        access = simulation_access(head)
-        if access is None:
-            raise RuntimeError(
-                "task 'stabilize' places the target, which needs simulation access (the simulated head, or a "
-                "hardware head on `dijit emulator`); on a real head use task 'fixation'"
-            )
-        self._access = access
+        access = self._access = require_simulation(head, "stabilize", "places the target")
         target = dict(target or {})
         u = float(rng.random())
         depth = target.pop("depth_m", self.depth_m[0] + u * (self.depth_m[1] - self.depth_m[0]))
         self.perturbation = self.ranges.draw(rng, EPISODE_TICKS, TICK_HZ, target)
-        (rot_l, centre_l), (rot_r, centre_r) = access.head.camera_pose("left"), access.head.camera_pose("right")
-        forward = gaze_basis(rot_l[:, 2] + rot_r[:, 2], -(rot_l[:, 1] + rot_r[:, 1]))[0]
-        eyes = (centre_l + centre_r) / 2
+        (forward, _, _), eyes = cyclopean_gaze(access.head)
         access.place_target(eyes + depth * np.array(forward), facing=eyes)
         self._tick = 0
         self._previous: dict[str, tuple[float, float]] = {}
