@@ -35,7 +35,7 @@ CAUSES = {
     "backlash": ("backlash_deg",),
     "repeatability": ("repeatability_deg",),
     "preload": ("preload",),
-    "overshoot": ("overshoot",),
+    "overshoot": ("overshoot", "overshoot_cv"),
     "track": ("track_sd_deg",),
     "breakaway": ("breakaway_deg",),
 }

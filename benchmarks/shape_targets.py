@@ -34,6 +34,8 @@ SETTINGS = {
     "preload_tilt": ("preload", "tilt"),
     "overshoot_pan": ("overshoot", "pan"),
     "overshoot_tilt": ("overshoot", "tilt"),
+    "overshoot_cv_pan": ("overshoot_cv", "pan"),
+    "overshoot_cv_tilt": ("overshoot_cv", "tilt"),
     "track_pan_deg": ("track_sd_deg", "pan"),
     "track_tilt_deg": ("track_sd_deg", "tilt"),
     "breakaway_pan_deg": ("breakaway_deg", "pan"),

@@ -12,6 +12,7 @@ from conftest import motor_vector
 from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_INDEX, MOTOR_LO, MOTORS, N_MOTORS
 from dijit_gym.sim import BuildParams, SimHead
 from dijit_gym.sim.build import LOAD_EFFECT_RANGES, motor_kind, per_motor
+from dijit_gym.sim.servo import TRACK_GRID_DEG
 from dijit_gym.sim.tick_loop import c_kernel_available
 
 LEFT_PAN, LEFT_TILT = MOTOR_INDEX["left_pan"], MOTOR_INDEX["left_tilt"]
@@ -77,6 +78,7 @@ def test_switching_an_effect_on_changes_the_build_id():
         ("overshoot", 2.0),
         ("track_sd_deg", -1.0),
         ("breakaway_deg", float("nan")),
+        ("overshoot_cv", -0.5),
     ],
 )
 def test_out_of_range_effects_are_rejected_naming_the_range(field, value):
@@ -112,6 +114,31 @@ def test_overshoot_moves_the_landing_in_proportion_to_the_move():
         shift = _land(short, start, target)["shaft"] - _land(plain, start, target)["shaft"]
         assert shift == pytest.approx(-0.04 * (target - start), abs=0.03), (start, shift)  # short of it
     plain.close(), short.close()
+
+
+def test_the_overshoot_share_varies_along_the_travel_and_repeats_at_each_stop():
+    """overshoot_cv: where the servo stops decides its share (a factor of mean 1 per degree), so two
+    moves to one target from one start land alike, and moves of one length to different targets
+    do not."""
+    plain = _head(exact=True)
+    varied = _head(exact=True, overshoot=per_motor(pan=-0.05), overshoot_cv=per_motor(pan=1.0))
+    scale = varied.build.overshoot_scale()
+    assert np.all(scale[LEFT_TILT] == 1.0) and scale[LEFT_PAN].min() > 0
+    assert scale[LEFT_PAN].mean() == pytest.approx(1.0, abs=0.2)
+    assert scale[LEFT_PAN].std() == pytest.approx(1.0, abs=0.25)
+
+    def share(start, target):
+        shift = _land(varied, start, target)["shaft"] - _land(plain, start, target)["shaft"]
+        return shift / (-0.05 * (target - start))
+
+    targets = range(-10, 11, 2)
+    shares = [share(t - 20, t) for t in targets]  # 20 deg moves ending at 11 targets
+    assert np.std(shares) > 0.4  # the stop decides the share: the factor tabulated at that degree
+    tabulated = [scale[LEFT_PAN][t - int(TRACK_GRID_DEG[0])] for t in targets]
+    assert np.corrcoef(shares, tabulated)[0, 1] > 0.95 and shares == pytest.approx(tabulated, rel=0.2)
+    assert share(-12, 8) == pytest.approx(share(-12, 8), abs=0.02)  # the same move, the same share
+    assert BuildParams.from_seed(0).overshoot_scale().shape == scale.shape
+    plain.close(), varied.close()
 
 
 def test_overtravel_throws_the_output_ahead_within_the_play_by_a_share_of_the_move():

@@ -339,7 +339,7 @@ def _landing_spread_deg(observations: SweepObservations, base: BuildParams, desi
     """(9,) RMS over the servos `BuildParams.from_seed` draws of their mean landing offset from the
     design servos' over the sweep's first views: what the horn offsets absorb from servos that are not
     the design's."""
-    fields = ("deadband_deg", "backlash_deg", "preload", "overtravel", "overshoot", "breakaway_deg")
+    fields = ("deadband_deg", "backlash_deg", "preload", "overtravel", "overshoot", "overshoot_cv", "breakaway_deg")
     head = dataclasses.replace(observations, views=observations.views[: min(10, len(observations.views))])
     offsets = []
     for seed in range(1, LANDING_SAMPLES + 1):

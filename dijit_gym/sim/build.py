@@ -118,12 +118,18 @@ STRONGEST_DISTORTIONS = tuple(
 #   holds): 1.4-2.2 deg, above the 0.45 deg datasheet deadband (a one- or two-step corrective
 #   saccade then often does not move the servo at all: without it the error after the
 #   corrective saccade falls to 0.57 deg on build 0, the paper's being 0.93 / 0.95).
+# - overshoot_cv (the overshoot's share depends on where the servo stops: the friction of the gear
+#   mesh and the printed pivots varies along the travel): a factor of mean 1 on the share, drawn per
+#   degree of travel (gamma, this coefficient of variation) once per unit, so a saccade repeated to
+#   one target lands alike while saccades to different targets land short by different shares.
+#   Zero in every build of twin version 1.
 LOAD_EFFECT_RANGES = {
     "preload": {"pan": (0.0, 0.0), "tilt": (0.5, 0.9), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overtravel": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overshoot": {"pan": (-0.09, -0.05), "tilt": (-0.05, -0.01), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "track_sd_deg": {"pan": (0.18, 0.32), "tilt": (0.1, 0.2), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "breakaway_deg": {"pan": (1.4, 2.2), "tilt": (1.4, 2.2), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "overshoot_cv": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
 }
 
 
@@ -168,6 +174,7 @@ class BuildParams:
     overshoot: tuple[float, ...] = (0.0,) * N_MOTORS  # share of each move the shaft rests beyond its pulse
     track_sd_deg: tuple[float, ...] = (0.0,) * N_MOTORS  # potentiometer track error, 1 sigma per degree
     breakaway_deg: tuple[float, ...] = (0.0,) * N_MOTORS  # smallest change of target that starts a servo
+    overshoot_cv: tuple[float, ...] = (0.0,) * N_MOTORS  # spread of the overshoot share along the travel
 
     def __post_init__(self):
         if set(self.eyes) != set(CAMERAS):
@@ -181,10 +188,10 @@ class BuildParams:
             if len(v) != N_MOTORS or not all(lo <= x <= 1.0 for x in v):
                 raise ValueError(f"{field} needs {N_MOTORS} values in [{lo:g}, 1], got {getattr(self, field)}")
             object.__setattr__(self, field, v)
-        for field in ("track_sd_deg", "breakaway_deg"):
+        for field, unit in (("track_sd_deg", " deg"), ("breakaway_deg", " deg"), ("overshoot_cv", "")):
             v = tuple(float(x) for x in getattr(self, field))
             if len(v) != N_MOTORS or not all(0.0 <= x <= 5.0 for x in v):
-                raise ValueError(f"{field} needs {N_MOTORS} values in [0, 5] deg, got {getattr(self, field)}")
+                raise ValueError(f"{field} needs {N_MOTORS} values in [0, 5]{unit}, got {getattr(self, field)}")
             object.__setattr__(self, field, v)
 
     @property
@@ -214,11 +221,29 @@ class BuildParams:
         variants of one unit that change only servo settings keep its potentiometers."""
         if not any(self.track_sd_deg):
             return np.zeros((N_MOTORS, TRACK_GRID_DEG.size))
-        unit = {"eyes": dataclasses.asdict(self)["eyes"], "neck": dataclasses.asdict(self.neck)}
-        digest = hashlib.sha256(("track:" + json.dumps(_plain(unit), sort_keys=True)).encode()).digest()
-        rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
+        rng = np.random.default_rng(self._unit_digest("track"))
         draw = rng.normal(0.0, 1.0, (N_MOTORS, TRACK_GRID_DEG.size))
         return np.radians(draw * np.asarray(self.track_sd_deg)[:, None])
+
+    def overshoot_scale(self) -> np.ndarray:
+        """(motors, len(TRACK_GRID_DEG)) factor on each motor's overshoot share at each degree it
+        stops at: gamma draws of mean 1 and coefficient of variation `overshoot_cv` (ones where that
+        is zero), one fixed draw per unit from the same digest as its track error."""
+        scale = np.ones((N_MOTORS, TRACK_GRID_DEG.size))
+        cv = np.asarray(self.overshoot_cv)
+        if not cv.any():
+            return scale
+        rng = np.random.default_rng(self._unit_digest("overshoot"))
+        for i in np.flatnonzero(cv):
+            shape = 1.0 / cv[i] ** 2
+            scale[i] = rng.gamma(shape, 1.0 / shape, TRACK_GRID_DEG.size)
+        return scale
+
+    def _unit_digest(self, salt: str) -> int:
+        """A seed from this unit's linkages and optics (not its servo settings) and `salt`."""
+        unit = {"eyes": dataclasses.asdict(self)["eyes"], "neck": dataclasses.asdict(self.neck)}
+        digest = hashlib.sha256((salt + ":" + json.dumps(_plain(unit), sort_keys=True)).encode()).digest()
+        return int.from_bytes(digest[:8], "little")
 
     @classmethod
     def nominal(cls) -> BuildParams:

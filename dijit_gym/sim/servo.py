@@ -148,13 +148,17 @@ class ServoElectronics:
         overshoot: np.ndarray | None = None,
         track_error: np.ndarray | None = None,
         breakaway: np.ndarray | None = None,
+        overshoot_scale: np.ndarray | None = None,
     ):
         """play: the output's play, whose edges follow each new pulse (default: no play).
         overshoot: share of each move by which the shaft comes to rest beyond its pulse (default 0).
         track_error: (servos, TRACK_POINTS) potentiometer track error at every degree of
         TRACK_GRID_DEG, interpolated in between: a repeatable reading error of each position.
         breakaway: from rest, a servo starts only for a change of its target larger than this
-        (static friction: the drive of a small error cannot break the gear train loose)."""
+        (static friction: the drive of a small error cannot break the gear train loose).
+        overshoot_scale: (servos, TRACK_POINTS) factor on the overshoot share at each degree of
+        TRACK_GRID_DEG the pulse asks for, interpolated in between (friction that varies along the
+        travel; default: 1 everywhere)."""
         self.half_band = np.array(deadband, dtype=np.float64) / 2
         self.overshoot = np.zeros_like(self.half_band) if overshoot is None else np.array(overshoot, dtype=np.float64)
         self.track_error = None if track_error is None or not np.any(track_error) else np.asarray(track_error)
@@ -166,6 +170,8 @@ class ServoElectronics:
         # they are skipped, so that builds without them keep their bits).
         self._overshoot = self.overshoot.tolist() if self.overshoot.any() else None
         self._breakaway = self.breakaway.tolist() if self.breakaway.any() else None
+        varies = overshoot_scale is not None and np.any(np.asarray(overshoot_scale) != 1.0)
+        self._overshoot_rows = np.asarray(overshoot_scale, dtype=np.float64).tolist() if varies else None
         self._track_rows = None if self.track_error is None else self.track_error.astype(np.float64).tolist()
         self.pulse = np.zeros_like(self.half_band)
         self.pot_error = np.zeros_like(self.half_band)
@@ -200,12 +206,14 @@ class ServoElectronics:
         # One draw for every servo whenever any target changed (the stream depends on it).
         draw = (self.rng.normal(0.0, 1.0, len(target)) * self.repeatability).tolist()
         overshoot, breakaway, track = self._overshoot, self._breakaway, self._track_rows
+        scale = self._overshoot_rows
         for i, (t, p) in enumerate(zip(target, pulse)):
             if t == p:
                 continue  # no new pulse: the old potentiometer error stays
             d = draw[i]
             if overshoot is not None:
-                d = d - overshoot[i] * (t - p)
+                share = overshoot[i] if scale is None else overshoot[i] * _track_error_at(scale[i], t)
+                d = d - share * (t - p)
             if track is not None:
                 d = d + _track_error_at(track[i], t)
             if breakaway is not None:

@@ -110,6 +110,7 @@ class SimHead(Head):
             np.asarray(self.build.overshoot),
             self.build.track_error_rad(),
             np.radians(self.build.breakaway_deg),
+            self.build.overshoot_scale(),
         )
         self._servo_out_rad = np.zeros(N_MOTORS)  # updated in place by the tick loop
         self._bank = ServoBank(
