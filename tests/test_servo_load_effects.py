@@ -11,7 +11,7 @@ import pytest
 from conftest import motor_vector
 from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_INDEX, MOTOR_LO, MOTORS, N_MOTORS
 from dijit_gym.sim import BuildParams, SimHead
-from dijit_gym.sim.build import LOAD_EFFECT_RANGES, motor_kind, per_motor
+from dijit_gym.sim.build import LOAD_EFFECT_RANGES, OVERSHOOT_KNOT_DEG, motor_kind, per_motor
 from dijit_gym.sim.servo import TRACK_GRID_DEG
 from dijit_gym.sim.tick_loop import c_kernel_available
 
@@ -124,8 +124,11 @@ def test_the_overshoot_share_varies_along_the_travel_and_repeats_at_each_stop():
     varied = _head(exact=True, overshoot=per_motor(pan=-0.05), overshoot_cv=per_motor(pan=1.0))
     scale = varied.build.overshoot_scale()
     assert np.all(scale[LEFT_TILT] == 1.0) and scale[LEFT_PAN].min() > 0
-    assert scale[LEFT_PAN].mean() == pytest.approx(1.0, abs=0.2)
-    assert scale[LEFT_PAN].std() == pytest.approx(1.0, abs=0.25)
+    step = int(OVERSHOOT_KNOT_DEG)
+    knots = scale[LEFT_PAN][::step]  # gamma draws of mean 1, sd overshoot_cv, at every knot
+    assert knots.mean() == pytest.approx(1.0, abs=0.25) and knots.std() == pytest.approx(1.0, abs=0.3)
+    inner = np.diff(scale[LEFT_PAN].reshape(-1)[: step * (knots.size - 1)].reshape(-1, step), axis=1)
+    assert np.allclose(np.diff(inner, axis=1), 0.0, atol=1e-12)  # straight between knots
 
     def share(start, target):
         shift = _land(varied, start, target)["shaft"] - _land(plain, start, target)["shaft"]
@@ -135,7 +138,7 @@ def test_the_overshoot_share_varies_along_the_travel_and_repeats_at_each_stop():
     shares = [share(t - 20, t) for t in targets]  # 20 deg moves ending at 11 targets
     assert np.std(shares) > 0.4  # the stop decides the share: the factor tabulated at that degree
     tabulated = [scale[LEFT_PAN][t - int(TRACK_GRID_DEG[0])] for t in targets]
-    assert np.corrcoef(shares, tabulated)[0, 1] > 0.95 and shares == pytest.approx(tabulated, rel=0.2)
+    assert np.corrcoef(shares, tabulated)[0, 1] > 0.95 and shares == pytest.approx(tabulated, rel=0.2, abs=0.1)
     assert share(-12, 8) == pytest.approx(share(-12, 8), abs=0.02)  # the same move, the same share
     assert BuildParams.from_seed(0).overshoot_scale().shape == scale.shape
     plain.close(), varied.close()

@@ -120,9 +120,10 @@ STRONGEST_DISTORTIONS = tuple(
 #   corrective saccade falls to 0.57 deg on build 0, the paper's being 0.93 / 0.95).
 # - overshoot_cv (the overshoot's share depends on where the servo stops: the friction of the gear
 #   mesh and the printed pivots varies along the travel): a factor of mean 1 on the share, drawn per
-#   degree of travel (gamma, this coefficient of variation) once per unit, so a saccade repeated to
-#   one target lands alike while saccades to different targets land short by different shares.
-#   Zero in every build of twin version 1.
+#   OVERSHOOT_KNOT_DEG of travel (gamma, this coefficient of variation; linear in between) once per
+#   unit, so a saccade repeated to one target lands alike while saccades to different targets land
+#   short by different shares. Zero in every build of twin version 1.
+OVERSHOOT_KNOT_DEG = 4.0  # how far along the travel the friction changes (estimate: a few degrees)
 LOAD_EFFECT_RANGES = {
     "preload": {"pan": (0.0, 0.0), "tilt": (0.5, 0.9), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overtravel": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
@@ -234,9 +235,10 @@ class BuildParams:
         if not cv.any():
             return scale
         rng = np.random.default_rng(self._unit_digest("overshoot"))
+        knots = np.arange(TRACK_GRID_DEG[0], TRACK_GRID_DEG[-1] + OVERSHOOT_KNOT_DEG, OVERSHOOT_KNOT_DEG)
         for i in np.flatnonzero(cv):
             shape = 1.0 / cv[i] ** 2
-            scale[i] = rng.gamma(shape, 1.0 / shape, TRACK_GRID_DEG.size)
+            scale[i] = np.interp(TRACK_GRID_DEG, knots, rng.gamma(shape, 1.0 / shape, knots.size))
         return scale
 
     def _unit_digest(self, salt: str) -> int:
