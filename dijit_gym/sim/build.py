@@ -124,7 +124,7 @@ STRONGEST_DISTORTIONS = tuple(
 #   unit, so a saccade repeated to one target lands alike while saccades to different targets land
 #   short by different shares. Zero in every build of twin version 1.
 OVERSHOOT_KNOT_DEG = 4.0  # how far along the travel the friction changes (estimate: a few degrees)
-OVERSHOOT_FACTOR_MAX = 2.5  # a stop never takes more than this times the unit's share (estimate)
+OVERSHOOT_FACTOR_MAX = 3.0  # a stop never takes more than this times the unit's share (estimate)
 LOAD_EFFECT_RANGES = {
     "preload": {"pan": (0.0, 0.0), "tilt": (0.5, 0.9), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overtravel": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
