@@ -13,6 +13,8 @@ import json
 import os
 from pathlib import Path
 
+from agents.config import RLLIB_CONNECTORS
+
 
 def _value(text: str):
     """A --set value: JSON when it parses (numbers, lists, true/false, null), else the string."""
@@ -76,6 +78,7 @@ RLLIB_OPTIONS = (
     "num_cpus_per_env_runner",
     "num_learners",
     "num_gpus_per_learner",
+    "connectors",
 )
 RAY_OPTIONS = ("address", "ray_dashboard")
 
@@ -89,6 +92,12 @@ def _add_rllib_options(p) -> None:
     g.add_argument("--num-cpus-per-env-runner", type=_amount, default=None, metavar="X", help="default 1")
     g.add_argument("--num-learners", type=_count(0), default=None, help="learner actors (0: the driver; default 0)")
     g.add_argument("--num-gpus-per-learner", type=_amount, default=None, metavar="X", help="default 0 (CPU)")
+    g.add_argument(
+        "--connectors",
+        choices=RLLIB_CONNECTORS,
+        default=None,
+        help="lean (default: agents/rllib_connectors.py) or RLlib's default pipelines",
+    )
     g.add_argument("--address", default=None, help="join this Ray cluster (default: a Ray on 127.0.0.1 for the run)")
     g.add_argument("--ray-dashboard", action="store_true", help="start Ray's dashboard on 127.0.0.1 (default off)")
 

@@ -31,6 +31,7 @@ POLICY_PREFIX = {"sb3": "ppo", "rllib": "rllib"}  # each engine's agents in `dij
 VEC_ENVS = ("dummy", "subproc")
 LR_SCHEDULES = ("constant", "linear", "cosine")
 ACTIVATIONS = ("tanh", "relu", "elu")
+RLLIB_CONNECTORS = ("lean", "rllib")  # agents/rllib_connectors.py, or RLlib's default pipelines
 # Env kwargs an agent may not override: they define what the agent is.
 RESERVED_ENV_KWARGS = ("obs_mode", "build", "build_seed", "backend", "render_mode")
 
@@ -91,7 +92,9 @@ class RLlibParams:
     """Where a Ray RLlib run (engine "rllib") samples and learns; PPO's settings stay in `PPOParams`.
 
     `num_env_runners` Ray actors each step `envs_per_runner` envs (0 runners: the driver steps
-    them); `num_learners` learner actors update the policy (0: the driver does).
+    them); `num_learners` learner actors update the policy (0: the driver does). `connectors`:
+    "lean" (agents/rllib_connectors.py: the same data in fewer steps, a train batch of real steps
+    only, infos dropped before the vector env) or "rllib" (RLlib's default pipelines).
     """
 
     num_env_runners: int = 1
@@ -99,9 +102,11 @@ class RLlibParams:
     num_cpus_per_env_runner: float = 1.0
     num_learners: int = 0
     num_gpus_per_learner: float = 0.0
+    connectors: str = "lean"
 
     def __post_init__(self):
         check_field_types(self)
+        _check_choice("connectors", self.connectors, RLLIB_CONNECTORS)
         if self.num_env_runners < 0 or self.num_learners < 0:
             raise ValueError(
                 f"num_env_runners and num_learners must be >= 0, got {self.num_env_runners} and {self.num_learners}"

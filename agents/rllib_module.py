@@ -21,6 +21,11 @@ class DijitRLModule(TorchRLModule, ValueFunctionAPI):
         params = PPOParams(**self.model_config["ppo"])
         action_dim = int(self.action_space.shape[0])
         self.net = ActorCritic(self.model_config["agent"], self.observation_space, action_dim, params)
+        if self.inference_only:
+            # An env runner's copy: in eval mode once, so that RLlib's forward_exploration does not
+            # switch every submodule to eval and back on every env step (the net has no dropout or
+            # batch norm: the modes compute the same).
+            self.eval()
 
     def _dist_inputs(self, batch) -> tuple:
         import torch

@@ -62,13 +62,15 @@ def make_rllib_env(context):
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
     from agents.envs import env_build, make_env
+    from agents.wrappers import DropInfos
 
     config = AgentConfig.from_dict(context["agent_config"])
     per_runner, worker = config.rllib.envs_per_runner, int(getattr(context, "worker_index", 0))
     slot = _envs_made[worker] % per_runner
     _envs_made[worker] += 1
     rank = max(worker - 1, 0) * per_runner + slot
-    return make_env(config, env_build(config, rank), training=True)
+    env = make_env(config, env_build(config, rank), training=True)
+    return DropInfos(env) if context.get("drop_infos", False) else env
 
 
 def lr_schedule(config: AgentConfig):
@@ -86,20 +88,47 @@ def lr_schedule(config: AgentConfig):
     return points
 
 
-def ppo_config(config: AgentConfig):
-    """The RLlib `PPOConfig` of `config` (its env registered under ENV_NAME)."""
+LEAN_PARTS = ("infos", "runner", "learner")  # what connectors="lean" changes (agents/rllib_connectors.py)
+
+
+def ppo_config(config: AgentConfig, lean: tuple[str, ...] | None = None):
+    """The RLlib `PPOConfig` of `config` (its env registered under ENV_NAME).
+
+    `lean`: which of LEAN_PARTS to use (infos dropped before the vector env, the env runner's
+    lean connectors, the lean learner connector); default all of them for connectors "lean",
+    none for "rllib" (benchmarks/bench_scaling.py measures each).
+    """
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
     from ray.tune.registry import register_env
 
+    from agents.rllib_connectors import ActionsToEnv, ObsToModule, PPOTrainBatch
     from agents.rllib_module import DijitRLModule
 
     register_env(ENV_NAME, make_rllib_env)
     p, r = config.ppo, config.rllib
+    lean = set(LEAN_PARTS if r.connectors == "lean" else ()) if lean is None else set(lean)
+    if lean - set(LEAN_PARTS):
+        raise ValueError(f"lean parts must be among {LEAN_PARTS}, got {sorted(lean)}")
     per_learner = max(1, config.rollout_size // max(1, r.num_learners))
+    runner_connectors = {}
+    if "runner" in lean:
+        runner_connectors = {
+            "env_to_module_connector": lambda env, spaces=None, device=None: ObsToModule(),
+            "module_to_env_connector": lambda env, spaces=None: ActionsToEnv(),
+            "add_default_connectors_to_env_to_module_pipeline": False,
+            "add_default_connectors_to_module_to_env_pipeline": False,
+        }
+    learner_connectors = {}
+    if "learner" in lean:
+        learner_connectors = {
+            "learner_connector": lambda obs_space, act_space: PPOTrainBatch(gamma=p.gamma, lambda_=p.gae_lambda),
+            "add_default_connectors_to_learner_pipeline": False,
+        }
+    env_config = {"agent_config": config.to_dict(), "drop_infos": "infos" in lean}
     return (
         PPOConfig()
-        .environment(ENV_NAME, env_config={"agent_config": config.to_dict()}, normalize_actions=True)
+        .environment(ENV_NAME, env_config=env_config, normalize_actions=True)
         .env_runners(
             num_env_runners=r.num_env_runners,
             num_envs_per_env_runner=r.envs_per_runner,
@@ -107,6 +136,7 @@ def ppo_config(config: AgentConfig):
             rollout_fragment_length=p.n_steps,
             batch_mode="truncate_episodes",
             gym_env_vectorize_mode="sync",
+            **runner_connectors,
         )
         .learners(num_learners=r.num_learners, num_gpus_per_learner=r.num_gpus_per_learner)
         .training(
@@ -124,6 +154,7 @@ def ppo_config(config: AgentConfig):
             train_batch_size_per_learner=per_learner,
             minibatch_size=min(p.batch_size, per_learner),
             num_epochs=p.n_epochs,
+            **learner_connectors,
         )
         .rl_module(
             rl_module_spec=RLModuleSpec(

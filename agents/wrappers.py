@@ -77,6 +77,18 @@ class ScaledFeatures(gym.ObservationWrapper):
         return scale_features(observation, self.image_size, self.keys)
 
 
+class DropInfos(gym.Wrapper):
+    """Empty infos. For RLlib's training, which reads none: a Dijit step's info (ground truth,
+    reward terms, per-eye errors) would otherwise be merged by the vector env, stored in every
+    episode and shipped from the env runners to the learner."""
+
+    def reset(self, *, seed=None, options=None):
+        return self.env.reset(seed=seed, options=options)[0], {}
+
+    def step(self, action):
+        return (*self.env.step(action)[:4], {})
+
+
 class HistoryStack:
     """The last `length` observations of one env, stacked per key on a new first axis (oldest
     first); after a reset the first observation fills every slot."""

@@ -27,6 +27,8 @@ os.environ.setdefault("RAY_worker_niceness", "0")
 from bench_training import train_rate  # noqa: E402  (benchmarks/bench_training.py)
 from machine_info import emit, machine_info  # noqa: E402
 
+from agents.rllib_train import LEAN_PARTS  # noqa: E402
+
 
 def sb3_env_rate(config, steps: int) -> dict:
     """Env steps/s of the SB3 VecEnv `config` builds (all its envs), random actions."""
@@ -51,26 +53,28 @@ def sb3_env_rate(config, steps: int) -> dict:
     return {"steps_per_s": round(rounds * config.n_envs / wall, 1), "steps": rounds * config.n_envs}
 
 
-def rllib_rates(config, env_steps: int, train_steps: int) -> dict:
-    """Env steps/s of all runners sampling at once, and Algorithm.train steps/s, for one config."""
+def rllib_rates(config, env_steps: int, train_steps: int, lean: tuple[str, ...] | None = None) -> dict:
+    """Env steps/s of all runners sampling at once (random actions, and the policy's), and
+    Algorithm.train steps/s, for one config; `lean`: agents.rllib_train.ppo_config's."""
     from agents.rllib_train import ppo_config
 
-    algo = ppo_config(config).build_algo()
+    algo = ppo_config(config, lean=lean).build_algo()
     try:
         group, per_runner = algo.env_runner_group, max(1, env_steps // max(1, config.rllib.num_env_runners))
         remote = config.rllib.num_env_runners > 0
 
-        def sample(n):
+        def sample(n, random_actions):
             def run(runner):
-                runner.sample(num_timesteps=n, random_actions=True)
+                runner.sample(num_timesteps=n, random_actions=random_actions)
                 return n
 
-            return sum(group.foreach_env_runner(run, local_env_runner=not remote))
+            t0 = time.perf_counter()
+            done = sum(group.foreach_env_runner(run, local_env_runner=not remote))
+            return {"steps_per_s": round(done / (time.perf_counter() - t0), 1), "steps": int(done)}
 
-        sample(config.n_envs * 4)  # warm-up
-        t0 = time.perf_counter()
-        sampled = sample(per_runner)
-        env_wall = time.perf_counter() - t0
+        sample(config.n_envs * 4, True)  # warm-up
+        env = sample(per_runner, True)
+        env_policy = sample(per_runner, False)
 
         algo.train()  # warm-up: one rollout and update
         start = algo.train()["env_runners"]["num_env_steps_sampled_lifetime"]
@@ -81,10 +85,12 @@ def rllib_rates(config, env_steps: int, train_steps: int) -> dict:
     finally:
         algo.stop()
     return {
-        "env": {"steps_per_s": round(sampled / env_wall, 1), "steps": int(sampled)},
+        "env": env,
+        "env_policy": env_policy,
         "train": {"steps_per_s": round(done / train_wall, 1), "timesteps": int(done), "seconds": round(train_wall, 2)},
         "num_env_runners": config.rllib.num_env_runners,
         "envs_per_runner": config.rllib.envs_per_runner,
+        "lean": sorted(LEAN_PARTS if lean is None and config.rllib.connectors == "lean" else lean or ()),
     }
 
 
@@ -100,6 +106,11 @@ def main(argv=None) -> dict:
     p.add_argument("--n-envs", type=int, default=8, help="envs in all, even (default 8)")
     p.add_argument("--train-steps", type=int, default=4096)
     p.add_argument("--env-steps", type=int, default=2048)
+    p.add_argument(
+        "--no-ablation",
+        action="store_true",
+        help="skip RLlib at 1 runner with its default pipelines and with each lean part added in turn",
+    )
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)
     if args.n_envs < 2 or args.n_envs % 2:
@@ -118,13 +129,19 @@ def main(argv=None) -> dict:
                 base, num_env_runners=runners, envs_per_runner=args.n_envs // runners, num_cpus_per_env_runner=0.5
             )
             out[f"rllib_{runners}_runner"] = rllib_rates(config, args.env_steps, args.train_steps)
+        if not args.no_ablation:  # the lean connectors' parts one by one, at 1 runner
+            config = rllib_config(base, num_env_runners=1, envs_per_runner=args.n_envs, num_cpus_per_env_runner=0.5)
+            for n in range(len(LEAN_PARTS)):
+                key = "rllib_1_runner_" + "_".join(("default", *LEAN_PARTS[:n]))
+                out[key] = rllib_rates(config, args.env_steps, args.train_steps, lean=LEAN_PARTS[:n])
     rate = lambda key, kind: out[key][kind]["steps_per_s"]  # noqa: E731
     for kind in ("env", "train"):
         speedup = rate("rllib_2_runner", kind) / rate("rllib_1_runner", kind)
         out[f"rllib_2_over_1_runner_{kind}"] = round(speedup, 3)
         out[f"rllib_scaling_efficiency_{kind}"] = round(speedup / 2, 3)
     for kind in ("env", "train"):  # Ray's overhead: how much faster SB3 in-process is at the same envs
-        out[f"sb3_dummy_over_rllib_1_runner_{kind}"] = round(rate("sb3_dummy", kind) / rate("rllib_1_runner", kind), 3)
+        for key in [k for k in out if k.startswith("rllib_1_runner")]:
+            out[f"sb3_dummy_over_{key}_{kind}"] = round(rate("sb3_dummy", kind) / rate(key, kind), 3)
     out["machine"]["load_average_1min_after"] = round(os.getloadavg()[0], 2)
     emit(out, args.out)
     return out
