@@ -122,9 +122,9 @@ class RLlibParams:
         return max(1, self.num_env_runners) * self.envs_per_runner
 
 
-# AgentConfig fields the rllib engine has no use for (SB3's VecNormalize, vector envs, EvalCallback),
+# AgentConfig fields the rllib engine has no use for (SB3's VecNormalize, vector envs, history),
 # with the values an rllib config must hold, so that none is silently ignored.
-RLLIB_FIXED_FIELDS = {"norm_obs": False, "norm_reward": False, "vec_env": "dummy", "eval_freq": 0, "history": 1}
+RLLIB_FIXED_FIELDS = {"norm_obs": False, "norm_reward": False, "vec_env": "dummy", "history": 1}
 
 
 @dataclasses.dataclass

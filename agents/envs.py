@@ -116,11 +116,20 @@ def _channels_first(config: AgentConfig, venv):
     return VecTransposeImage(venv)
 
 
-def make_eval_env(config: AgentConfig, build=None, *, seed: int | None = None, corrective: str = "if_needed"):
+def make_eval_env(
+    config: AgentConfig,
+    build=None,
+    *,
+    seed: int | None = None,
+    corrective: str = "if_needed",
+    channels_first: bool = True,
+):
     """A one-env VecNormalize'd VecEnv whose resets follow a slice of the paper's protocol.
 
     The corrective step is the paper's (only where the primary error exceeds 1 deg), whatever the
     training env used; the VecNormalize is frozen (training=False) and synced by EvalCallback.
+    `channels_first=False` leaves the pixels agent's images as the env gives them (the rllib
+    agent's network takes them so).
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -146,4 +155,4 @@ def make_eval_env(config: AgentConfig, build=None, *, seed: int | None = None, c
         clip_obs=config.clip_obs,
         norm_obs_keys=norm_obs_keys(config) if config.norm_obs else None,
     )
-    return _channels_first(config, venv)
+    return _channels_first(config, venv) if channels_first else venv

@@ -23,10 +23,14 @@ from agents.train import CONFIG_NAME
 class RLlibAgentPolicy:
     """SB3-style `predict(obs, state, episode_start, deterministic)` over the env's raw observation
     (one, or a batch): the Gaussian's mean, or a sample of it, clipped to the action box as RLlib
-    clips what it sends the env."""
+    clips what it sends the env. `observes_view`: the observations are already the agent's view,
+    batched (a training env's, as `agents.envs.make_eval_env` gives them)."""
 
-    def __init__(self, net, config: AgentConfig, summary: dict | None = None, seed: int = 0):
+    def __init__(
+        self, net, config: AgentConfig, summary: dict | None = None, seed: int = 0, observes_view: bool = False
+    ):
         self.net, self.config, self.summary = net.eval(), config, dict(summary or {})
+        self.observes_view = observes_view
         self._rng = np.random.default_rng(seed)
 
     @property
@@ -36,8 +40,11 @@ class RLlibAgentPolicy:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         import torch
 
-        obs = agent_view(self.config, observation)
-        single = np.asarray(obs["motors"]).ndim == 1
+        if self.observes_view:
+            obs, single = observation, False
+        else:
+            obs = agent_view(self.config, observation)
+            single = np.asarray(obs["motors"]).ndim == 1
         batch = {k: torch.as_tensor(np.asarray(v)[None] if single else np.asarray(v)) for k, v in obs.items()}
         with torch.no_grad():
             mean, log_std, _ = self.net(batch)

@@ -11,6 +11,7 @@ conventions (`agents.train`): the folder is built in `DIR.partial` and renamed w
 | `config.json` | the `AgentConfig` (engine "rllib") and a training summary, with the env runners' nodes |
 | `progress.csv` | one row per RLlib iteration: steps, episode return, losses, throughput |
 | `checkpoints/` | `policy_STEPS.pt` every `checkpoint_freq` steps |
+| `learning_curve.json` | the in-training evaluations, every `eval_freq` steps (as SB3's runs: `agents.callbacks`) |
 | `tb/` | TensorBoard logs of the same rows |
 
 PPOParams map onto RLlib's names one to one (`ppo_config`); the rollout is `n_steps` per env, so a
@@ -25,14 +26,15 @@ import collections
 import csv
 import dataclasses
 import io
+import json
 import math
 import os
 import time
 from pathlib import Path
 
 from agents.config import AgentConfig, save_config
-from agents.io import atomic_write_bytes
-from agents.train import CONFIG_NAME, build_summary, check_build_files, check_run_folder
+from agents.io import atomic_write_bytes, atomic_write_text
+from agents.train import CONFIG_NAME, CURVE_NAME, build_summary, check_build_files, check_run_folder
 from dijit_gym.atomic import folder_written_whole
 
 ENV_NAME = "dijit_gym_agent"
@@ -177,13 +179,32 @@ def env_runner_nodes(algo) -> list[str]:
     return list(algo.env_runner_group.foreach_env_runner(node_id, local_env_runner=False))
 
 
-def policy_bytes(algo, config: AgentConfig) -> bytes:
-    """policy.pt of the learner's current weights."""
+def _learner_state(algo) -> tuple[dict, dict, int]:
+    """The learner's current `agents.nets.ActorCritic` weights, observation shapes and action size."""
     weights = algo.learner_group.get_weights([MODULE_ID])[MODULE_ID]
     module = algo.get_module(MODULE_ID)
     state = {k.removeprefix("net."): v for k, v in weights.items()}
     shapes = {k: tuple(s.shape) for k, s in module.observation_space.spaces.items()}
-    return policy_file_bytes(config.agent, shapes, int(module.action_space.shape[0]), state)
+    return state, shapes, int(module.action_space.shape[0])
+
+
+def policy_bytes(algo, config: AgentConfig) -> bytes:
+    """policy.pt of the learner's current weights."""
+    state, shapes, action_dim = _learner_state(algo)
+    return policy_file_bytes(config.agent, shapes, action_dim, state)
+
+
+def current_policy(algo, config: AgentConfig):
+    """The learner's current weights as a `predict()` policy on the agent's view (evaluation)."""
+    import torch
+
+    from agents.nets import ActorCritic
+    from agents.rllib_policy import RLlibAgentPolicy
+
+    state, _, action_dim = _learner_state(algo)
+    net = ActorCritic(config.agent, algo.get_module(MODULE_ID).observation_space, action_dim, config.ppo)
+    net.load_state_dict({k: torch.as_tensor(v) for k, v in state.items()})
+    return RLlibAgentPolicy(net, config, observes_view=True)
 
 
 def policy_file_bytes(agent: str, observation_shapes: dict, action_dim: int, state_dict: dict) -> bytes:
@@ -260,10 +281,17 @@ def _train_in(config: AgentConfig, out_dir: Path, *, progress_bar: bool, tensorb
         from torch.utils.tensorboard import SummaryWriter
 
         writer = SummaryWriter(str(out_dir / "tb" / f"{config.agent}_rllib"))
+    eval_env, curve = None, []
+    if config.eval_freq > 0:
+        from agents.envs import make_eval_env
+
+        eval_build = config.build_seeds[0] if config.eval_build is None else config.eval_build
+        eval_env = make_eval_env(config, eval_build, channels_first=False)
     algo = ppo_config(config).build_algo()
     try:
         nodes = env_runner_nodes(algo)
         t0, steps, iteration, next_checkpoint = time.perf_counter(), 0, 0, config.checkpoint_freq
+        next_eval = config.eval_freq
         row: dict = {}
         with (
             open(out_dir / PROGRESS_NAME, "w", newline="", encoding="utf-8") as f,
@@ -282,6 +310,9 @@ def _train_in(config: AgentConfig, out_dir: Path, *, progress_bar: bool, tensorb
                     for key, value in row.items():
                         if key not in ("iteration", "timesteps"):
                             writer.add_scalar(f"rllib/{key}", value, steps)
+                if eval_env is not None and steps >= next_eval:
+                    curve.append(_evaluate(algo, config, eval_env, steps, writer))
+                    next_eval += config.eval_freq * max(1, (steps - next_eval) // config.eval_freq + 1)
                 if config.checkpoint_freq and steps >= next_checkpoint:
                     atomic_write_bytes(out_dir / "checkpoints" / f"policy_{steps}.pt", policy_bytes(algo, config))
                     next_checkpoint = steps + config.checkpoint_freq
@@ -297,11 +328,31 @@ def _train_in(config: AgentConfig, out_dir: Path, *, progress_bar: bool, tensorb
             **build_summary(config),
             "env_runner_nodes": nodes,
             "torch_threads": torch.get_num_threads(),
+            "final_eval": curve[-1] if curve else None,
         }
         atomic_write_bytes(out_dir / POLICY_NAME, policy_bytes(algo, config))
+        if curve:
+            atomic_write_text(out_dir / CURVE_NAME, json.dumps(curve, indent=1) + "\n")
         save_config(config, out_dir / CONFIG_NAME, summary=summary)
         return summary
     finally:
         algo.stop()
         if writer is not None:
             writer.close()
+        if eval_env is not None:
+            eval_env.close()
+
+
+def _evaluate(algo, config: AgentConfig, eval_env, steps: int, writer) -> dict:
+    """The in-training evaluation SB3's runs make (`agents.callbacks.evaluate_on_protocol`: the
+    same protocol slice, build and deterministic actions), of the learner's current weights."""
+    from agents.callbacks import evaluate_on_protocol
+
+    t0 = time.perf_counter()
+    row = {"timesteps": steps, **evaluate_on_protocol(current_policy(algo, config), eval_env, sum(config.eval_trials))}
+    row["eval_s"] = round(time.perf_counter() - t0, 2)
+    if writer is not None:
+        for key, value in row.items():
+            if key != "timesteps":
+                writer.add_scalar(f"eval/{key}", value, steps)
+    return row

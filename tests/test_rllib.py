@@ -59,7 +59,8 @@ def test_rllib_options_need_the_rllib_engine(tmp_path, capsys):
 def test_rllib_config_splits_the_envs_over_runners_and_round_trips():
     config = rllib_config(preset("features"), num_env_runners=2)
     assert (config.n_envs, config.rllib.envs_per_runner, config.engine) == (16, 8, "rllib")
-    assert (config.norm_obs, config.eval_freq, config.device) == (False, 0, "cpu")
+    assert (config.norm_obs, config.device, config.rllib.connectors) == (False, "cpu", "lean")
+    assert config.eval_freq == preset("features").eval_freq  # evaluated during training as SB3's runs are
     assert config.rollout_size == preset("features").rollout_size  # the same train batch as SB3's
     again = AgentConfig.from_dict(json.loads(json.dumps(config.to_dict())))
     assert again == config

@@ -3,6 +3,7 @@ two-node cluster (head and worker on 127.0.0.1, started and torn down here) plac
 runners on both nodes and improves its reward. Slow: Ray takes 10-30 s to start on 2 shared cores."""
 
 import csv
+import json
 import os
 from pathlib import Path
 
@@ -115,7 +116,9 @@ def test_a_two_node_run_uses_both_nodes_and_improves(two_node_cluster, tmp_path)
     config = config_with(
         preset("features"),
         total_timesteps=2048,
-        checkpoint_freq=0,
+        checkpoint_freq=1024,
+        eval_freq=1024,
+        eval_trials=(6, 4),
         **{
             "ppo.n_steps": 32,
             "ppo.batch_size": 128,
@@ -144,3 +147,24 @@ def test_a_two_node_run_uses_both_nodes_and_improves(two_node_cluster, tmp_path)
 
     policy = load_rllib_policy(tmp_path / "run")
     assert policy.summary["status"] == "done" and policy.summary["env_runner_nodes"] == summary["env_runner_nodes"]
+
+    # In-training evaluations, as SB3's runs make them. The first ran on a fresh eval env (later ones
+    # continue its head's state), with the weights checkpointed at the same step: scoring that
+    # checkpoint on a fresh eval env gives the same figures.
+    import torch
+
+    from agents.callbacks import evaluate_on_protocol
+    from agents.envs import make_eval_env
+    from agents.rllib_policy import RLlibAgentPolicy
+
+    curve = json.loads((tmp_path / "run" / "learning_curve.json").read_text())
+    assert [row["timesteps"] for row in curve] == [1024, 2048] and summary["final_eval"] == curve[-1]
+    assert all(0 < row[key] < 30 for row in curve for key in ("left_primary_deg", "right_final_deg"))
+    weights = torch.load(tmp_path / "run" / "checkpoints" / "policy_1024.pt", weights_only=True)["state_dict"]
+    policy.net.load_state_dict(weights)
+    eval_env = make_eval_env(config, channels_first=False)
+    try:
+        again = evaluate_on_protocol(RLlibAgentPolicy(policy.net, config, observes_view=True), eval_env, 10)
+    finally:
+        eval_env.close()
+    assert again == {k: v for k, v in curve[0].items() if k not in ("timesteps", "eval_s")}
