@@ -138,6 +138,9 @@ def ppo_config(config: AgentConfig, lean: tuple[str, ...] | None = None):
             rollout_fragment_length=p.n_steps,
             batch_mode="truncate_episodes",
             gym_env_vectorize_mode="sync",
+            # RLlib's default (60 s) drops a rollout that takes longer: on a loaded machine a
+            # 16-env rollout can, and the iteration then trains on nothing. Wait for it instead.
+            sample_timeout_s=None,
             **runner_connectors,
         )
         .learners(num_learners=r.num_learners, num_gpus_per_learner=r.num_gpus_per_learner)

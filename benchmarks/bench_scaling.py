@@ -3,13 +3,17 @@ runners) at the same number of envs, in one run. JSON out.
 
 The features agent (agents/presets.py) with `--n-envs` envs in all: SB3's vector envs hold them
 all, RLlib's runners split them (1 x N, 2 x N/2). "env" steps the envs with random actions (SB3: the
-VecEnv in this process; RLlib: every runner's `sample(random_actions=True)` at once); "train" is
-PPO learning (SB3: `PPO.learn`, benchmarks/bench_training.py; RLlib: `Algorithm.train`), after one
-untimed rollout and update. Derived: RLlib's overhead (SB3 DummyVecEnv env and train steps/s over
-RLlib's at 1 runner), the 2-runner speed-up and scaling efficiency (speed-up / 2). Ray runs on 127.0.0.1
+VecEnv in this process; RLlib: every runner's `sample(random_actions=True)` at once), "env_policy"
+(RLlib) samples with the policy, as training does; "train" is PPO learning (SB3: `PPO.learn`,
+benchmarks/bench_training.py; RLlib: `Algorithm.train`), after one untimed rollout and update.
+RLlib runs with the lean connectors (agents/rllib_connectors.py); unless `--no-ablation`, also at
+1 runner with RLlib's default pipelines and with each lean part added in turn
+(`rllib_1_runner_default`, `..._default_infos`, `..._default_infos_runner`; all three parts:
+`rllib_1_runner`). Derived: RLlib's overhead (SB3 DummyVecEnv env and train steps/s over each RLlib
+1-runner row), the 2-runner speed-up and scaling efficiency (speed-up / 2). Ray runs on 127.0.0.1
 for the run (agents/ray_session.py). Figures depend on the load: run it on an idle machine.
 
-    python benchmarks/bench_scaling.py [--n-envs 8] [--train-steps 4096] [--env-steps 2048] [--out FILE]
+    python benchmarks/bench_scaling.py [--n-envs 8] [--train-steps 4096] [--env-steps 2048] [--no-ablation] [--out FILE]
 """
 
 from __future__ import annotations
