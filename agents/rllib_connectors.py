@@ -1,5 +1,5 @@
 """Lean RLlib connectors for the Dijit agents: the same data as RLlib's default pipelines, built in
-fewer steps (docs/scaling.md, "Where RLlib's time goes").
+fewer steps (docs/scaling.md, "The lean connectors" and "Where RLlib's time went").
 
 RLlib's default pipelines are general (multi-agent, recurrent state, any space) and pay for it on
 every env step and every train batch; a Dijit agent is single-agent, stateless, with a dict of
@@ -13,8 +13,8 @@ Box observations and a Box action. Each class here replaces a default pipeline, 
 
 PPO's default learner pipeline elongates every episode chunk by one artificial step (its
 bootstrap value) and masks it out of the loss; a Dijit fixation episode is two saccades, so that
-is half again the rows: every minibatch carries a third of masked rows, an epoch takes 3 minibatches
-where SB3 takes 2, and the artificial rows enter the advantage normalisation. `PPOTrainBatch`
+is half again the rows: every minibatch carries a third of masked rows, an epoch takes 1.5 times
+SB3's minibatches, and the artificial rows enter the advantage normalisation. `PPOTrainBatch`
 computes the same GAE (`gamma`, `lambda_`, bootstrapping truncated chunks from V of their last
 observation, none after a termination) from one value pass over every observation and keeps only the
 real steps, so a train batch is n_steps x n_envs rows, as in SB3. Advantages are normalised over
@@ -28,9 +28,8 @@ import torch
 from ray.rllib.connectors.connector_v2 import ConnectorV2
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.rl_module.rl_module import DEFAULT_MODULE_ID
+from ray.rllib.evaluation.postprocessing import Postprocessing
 from ray.rllib.utils.spaces.space_utils import unsquash_action
-
-ADVANTAGES, VALUE_TARGETS = "advantages", "value_targets"  # RLlib's Postprocessing column names
 
 
 def _stack(items: list) -> dict | np.ndarray:
@@ -130,8 +129,8 @@ class PPOTrainBatch(ConnectorV2):
             Columns.ACTIONS: np.concatenate([e.get_actions() for e in episodes]),
             Columns.ACTION_LOGP: _extra(episodes, Columns.ACTION_LOGP),
             Columns.ACTION_DIST_INPUTS: _extra(episodes, Columns.ACTION_DIST_INPUTS),
-            ADVANTAGES: advantages,
-            VALUE_TARGETS: targets,
+            Postprocessing.ADVANTAGES: advantages,
+            Postprocessing.VALUE_TARGETS: targets,
         }
         batch[DEFAULT_MODULE_ID] = {k: _to_tensor(v, device) for k, v in columns.items()}
         return batch
