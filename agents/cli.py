@@ -97,8 +97,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
         help="train a PPO agent (stable-baselines3, or Ray RLlib with --engine rllib) on a task",
-        description="Train PPO on Dijit/Fixation-v1 (--task pursuit, stabilize or search: Dijit/Pursuit-v1, "
-        "Dijit/Stabilize-v1, Dijit/Search-v1; --env: any Dijit/* id) and "
+        description="Train PPO on Dijit/Fixation-v2 (--task pursuit, stabilize or search: Dijit/Pursuit-v2, "
+        "Dijit/Stabilize-v2, Dijit/Search-v2; --env: any Dijit/* id) and "
         "save model.zip, vecnormalize.pkl and config.json (--engine rllib: policy.pt and config.json) in --out. "
         "Defaults: the preset of --agent and --task (agents/presets.py, docs/agents.md).",
     )
@@ -107,8 +107,8 @@ def register(subparsers) -> None:
         "--task",
         choices=("fixation", "pursuit", "stabilize", "search"),  # agents.presets.PRESET_TASKS (cheap --help)
         default=None,
-        help="the task to train on (default fixation; pursuit: Dijit/Pursuit-v1, stabilize: Dijit/Stabilize-v1, "
-        "search: Dijit/Search-v1; features agent)",
+        help="the task to train on (default fixation; pursuit: Dijit/Pursuit-v2, stabilize: Dijit/Stabilize-v2, "
+        "search: Dijit/Search-v2; features agent)",
     )
     p.add_argument("--engine", choices=("sb3", "rllib"), default="sb3", help="stable-baselines3 (default) or Ray RLlib")
     p.add_argument("--env", default=None, metavar="ID", help="a registered Dijit/* env id (default: the task's env)")

@@ -62,7 +62,7 @@ def pursuit_calibration(tmp_path_factory):
     from baselines.homography.calibration import CalibrationConfig, calibrate
     from baselines.homography.calibration_file import save_calibration
 
-    env = gym.make("Dijit/Pursuit-v1")
+    env = gym.make("Dijit/Pursuit-v2")
     try:
         cal = calibrate(
             env.unwrapped.head, CalibrationConfig(pan_range=(-30, 30), tilt_range=(-10, 10)), progress=False

@@ -30,12 +30,12 @@ SMALL = {"image_size": (64, 48), "obs_image_size": (16, 16)}
 # name: (env id, make kwargs, episodes as (reset seed or None, reset options or None))
 CASES = {
     "fixation_features": (
-        "Dijit/Fixation-v1",
+        "Dijit/Fixation-v2",
         {},
         [(0, None), (None, None), (None, None), (None, {"start": "previous"}), (7, None), (None, None)],
     ),
     "fixation_targets": (
-        "Dijit/Fixation-v1",
+        "Dijit/Fixation-v2",
         {"build": 2},
         [
             (3, {"target": {"amplitude_deg": 12.0, "direction_deg": 45.0}}),
@@ -44,34 +44,34 @@ CASES = {
             (None, {"target": {"amplitude_deg": 0.5}}),
         ],
     ),
-    "fixation_always": ("Dijit/Fixation-v1", {"corrective": "always"}, [(1, None), (None, None), (None, None)]),
-    "fixation_never": ("Dijit/Fixation-v1", {"corrective": "never"}, [(1, None), (None, None)]),
+    "fixation_always": ("Dijit/Fixation-v2", {"corrective": "always"}, [(1, None), (None, None), (None, None)]),
+    "fixation_never": ("Dijit/Fixation-v2", {"corrective": "never"}, [(1, None), (None, None)]),
     "fixation_nominal_threshold": (
-        "Dijit/Fixation-v1",
+        "Dijit/Fixation-v2",
         {"build": "nominal", "corrective_threshold_deg": 5.0},
         [(4, None), (None, None), (None, None)],
     ),
     "fixation_neck_absolute": (
-        "Dijit/Fixation-v1",
+        "Dijit/Fixation-v2",
         {"neck": True, "action_mode": "absolute", "max_delta_deg": 12.0},
         [(5, None), (None, {"start": "previous"})],
     ),
-    "fixation_pixels": ("Dijit/Fixation-v1", {"obs_mode": "pixels", **SMALL}, [(0, None), (None, None)]),
-    "fixation_both": ("Dijit/Fixation-v1", {"obs_mode": "both", **SMALL}, [(2, None)]),
-    "frames_features": ("Dijit/FixationFrames-v1", {}, [(0, None), (None, {"start": "previous"})]),
-    "frames_pixels": ("Dijit/FixationFrames-v1", {"obs_mode": "pixels", **SMALL}, [(1, None)]),
-    "head_both": ("Dijit/Head-v1", SMALL, [(0, None), (None, None)]),
+    "fixation_pixels": ("Dijit/Fixation-v2", {"obs_mode": "pixels", **SMALL}, [(0, None), (None, None)]),
+    "fixation_both": ("Dijit/Fixation-v2", {"obs_mode": "both", **SMALL}, [(2, None)]),
+    "frames_features": ("Dijit/FixationFrames-v2", {}, [(0, None), (None, {"start": "previous"})]),
+    "frames_pixels": ("Dijit/FixationFrames-v2", {"obs_mode": "pixels", **SMALL}, [(1, None)]),
+    "head_both": ("Dijit/Head-v2", SMALL, [(0, None), (None, None)]),
     # scripted: the left eye stays near a small target, the right one leaves it, so the corrective
     # saccade holds the left eye (corrective="if_needed")
     "fixation_hold_one_eye": (
-        "Dijit/Fixation-v1",
+        "Dijit/Fixation-v2",
         {"build": "nominal", "corrective_threshold_deg": 5.0},
         [(6, {"start": "home", "target": {"amplitude_deg": 2.0}})] * 2 + [(None, {"target": {"amplitude_deg": 3.0}})],
     ),
 }
 # fixed action sequences (cycled) where random ones would not reach a branch
 SCRIPTED = {"fixation_hold_one_eye": [(0.0, 0.0, 0.6, 0.6), (0.4, -0.4, -0.2, 0.3)]}
-MAX_STEPS = {"Dijit/FixationFrames-v1": 60, "Dijit/Head-v1": 12}  # saccade envs end by themselves
+MAX_STEPS = {"Dijit/FixationFrames-v2": 60, "Dijit/Head-v2": 12}  # saccade envs end by themselves
 
 RECORDED_TWIN_VERSION = 1
 DIGESTS = {

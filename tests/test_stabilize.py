@@ -1,4 +1,4 @@
-"""`Dijit/Stabilize-v1`: the neck perturbation and its speeds, the late detections, the metrics,
+"""`Dijit/Stabilize-v2`: the neck perturbation and its speeds, the late detections, the metrics,
 the docstring's tables, the clear errors, and the homography-stabilize baseline against holding still."""
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def _run(env, actions=None, *, seed=0, options=None, steps=EPISODE_TICKS):
 
 
 def test_the_registered_id_drives_the_neck_by_the_perturbation_whatever_the_action(env):
-    assert ENV_ID == "Dijit/Stabilize-v1" and gym.spec(ENV_ID).max_episode_steps == EPISODE_TICKS == 180
+    assert ENV_ID == "Dijit/Stabilize-v2" and gym.spec(ENV_ID).max_episode_steps == EPISODE_TICKS == 180
     assert isinstance(env.unwrapped.task_model, StabilizeTask) and env.action_space.shape == (4,)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (EPISODE_TICKS, 4)).astype(np.float32)

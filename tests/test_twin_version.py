@@ -25,7 +25,7 @@ def test_the_env_ids_carry_the_twin_version():
 
 @pytest.fixture(scope="module")
 def env():
-    env = gym.make("Dijit/Fixation-v1", build_seed=2, corrective="never")
+    env = gym.make("Dijit/Fixation-v2", build_seed=2, corrective="never")
     yield env
     env.close()
 
@@ -146,7 +146,7 @@ def _edit_agent(agent_dir, tmp_path, edit):
 
 @pytest.fixture(scope="module")
 def agent_env():
-    env = gym.make("Dijit/Fixation-v1", build_seed=0)
+    env = gym.make("Dijit/Fixation-v2", build_seed=0)
     yield env
     env.close()
 

@@ -107,12 +107,15 @@ STRONGEST_DISTORTIONS = tuple(
 #   plans from the calibrated view of the state it landed in, not from where it landed. Its
 #   cause on an MG90S under the camera's load is not identified (elastic wind-up of gears and
 #   printed links held by pivot friction, or the drive cut on entering the deadband at a speed
-#   that grows with the move); pan -0.09 to -0.05, tilt -0.05 to -0.01 are fitted to the paper's
-#   error-vs-amplitude trend (without it the twin's error is flat in amplitude: error_budget.py).
+#   that grows with the move); pan -0.09 to -0.05 is fitted to the paper's error-vs-amplitude
+#   trend (without it the twin's error is flat in amplitude: error_budget.py); tilt -0.02 to 0
+#   (twin version 1 had -0.05 to -0.01, which made the vertical error 0.59 deg against the paper's
+#   0.40 / 0.49 mean vertical errors; the preloaded tilt lands the same way from either side).
 # - track_sd_deg (carbon-track potentiometer: resistance not uniform along the track, so each
 #   position reads off by its own repeatable amount, independent from degree to degree):
-#   pan 0.18-0.32, tilt 0.1-0.2 deg. Calibration absorbs it at its 5 deg nodes only; a corrective saccade lands on
-#   another degree with another error; repeats of one saccade land alike (tight repeatability).
+#   pan and tilt 0.1-0.2 deg (twin version 1: pan 0.18-0.32). Calibration absorbs it at its 5 deg
+#   nodes only; a corrective saccade lands on another degree with another error; repeats of one
+#   saccade land alike (tight repeatability).
 # - breakaway_deg (static friction of the gear train and the loaded frame: from rest a servo
 #   starts only for a change of target larger than this; once moving, the datasheet deadband
 #   holds): 1.4-2.2 deg, above the 0.45 deg datasheet deadband (a one- or two-step corrective
@@ -122,15 +125,19 @@ STRONGEST_DISTORTIONS = tuple(
 #   mesh and the printed pivots varies along the travel): a factor of mean 1 on the share, drawn per
 #   OVERSHOOT_KNOT_DEG of travel (gamma, this coefficient of variation; linear in between) once per
 #   unit, so a saccade repeated to one target lands alike while saccades to different targets land
-#   short by different shares. Zero in every build of twin version 1.
+#   short by different shares. Pan 1.2-1.6 (twin version 2 on; zero in version 1): fitted to the
+#   paper's error shape, its horizontal errors 1.03 +/- 0.88 / 0.92 +/- 0.69 deg (heavy-tailed:
+#   std/mean of the 2-D error 0.74 / 0.59, where a share fixed per unit gave 0.49) while its
+#   repeatability SDs stay small (a factor drawn afresh for every move, tried first, made the
+#   landing SDs 2-3x the paper's). Tilt 0.
 OVERSHOOT_KNOT_DEG = 4.0  # how far along the travel the friction changes (estimate: a few degrees)
 LOAD_EFFECT_RANGES = {
     "preload": {"pan": (0.0, 0.0), "tilt": (0.5, 0.9), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overtravel": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "overshoot": {"pan": (-0.09, -0.05), "tilt": (-0.05, -0.01), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "track_sd_deg": {"pan": (0.18, 0.32), "tilt": (0.1, 0.2), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "overshoot": {"pan": (-0.09, -0.05), "tilt": (-0.02, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "track_sd_deg": {"pan": (0.1, 0.2), "tilt": (0.1, 0.2), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "breakaway_deg": {"pan": (1.4, 2.2), "tilt": (1.4, 2.2), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "overshoot_cv": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "overshoot_cv": {"pan": (1.2, 1.6), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
 }
 
 
