@@ -8,9 +8,9 @@ recorded on this repository at commit 23a46a3 (the env before its refactor onto 
 `git archive 23a46a3` into a scratch folder, this file copied in), MuJoCo 4.1.0 on x86-64, by running
 `python tests/test_env_digests.py` there, which prints the table. They belong to the twin
 version named below: when the twin's behaviour changes on purpose (and TWIN_VERSION with it),
-re-record them (the version 1 digests: on the commit that made it); when they change for any
+re-record them (versions 1 and 2: on the commit that made each); when they change for any
 other reason, the env's behaviour changed. The two nominal-build cases kept their version 0
-digests through version 1 (the nominal build did not change).
+digests through versions 1 and 2 (the nominal build did not change).
 """
 
 from __future__ import annotations
@@ -73,20 +73,20 @@ CASES = {
 SCRIPTED = {"fixation_hold_one_eye": [(0.0, 0.0, 0.6, 0.6), (0.4, -0.4, -0.2, 0.3)]}
 MAX_STEPS = {"Dijit/FixationFrames-v2": 60, "Dijit/Head-v2": 12}  # saccade envs end by themselves
 
-RECORDED_TWIN_VERSION = 1
+RECORDED_TWIN_VERSION = 2
 DIGESTS = {
-    "fixation_always": "0fdfd1b72d44508c7210239954b676204b7e5602400bb62f7847cae1cccc456b",
-    "fixation_both": "71903c077141abc09c0f805b5eb9244a63aac02096213f3e6292a1d78603501a",
-    "fixation_features": "2d4a9d8e48fb395209c4836888ffae3377840f782776345edbd8cbbf6e0b0902",
+    "fixation_always": "c0d006db3e6624fafefb5c38d0ee89efe5c6f17c087cc9c52bca91ae49a11986",
+    "fixation_both": "0f6c810de049c1e1718604a585d13d0dde6904c0fc5d5aea14b8d5840adefd67",
+    "fixation_features": "f3fd9c69b9e206cb556ef5e2f3a2bf9965b62c93e70c6c5505ca1f40ee72cb81",
     "fixation_hold_one_eye": "414226584ce9724f56eae79507d7ba0c74b61ef64ab069185c6b7f53c21bc695",
-    "fixation_neck_absolute": "5b12d1f7443ac07edbd07142c920aa6c60c97866350c446e9cca16eef279397b",
-    "fixation_never": "266796c7391018f1fe73e44a80d64b0be44c3736ab83df29468d43c712e69a01",
+    "fixation_neck_absolute": "2d9420696c69dd24bd30256a55d4e52d8d5b923806b929d1fb6cf99c823e2fd0",
+    "fixation_never": "48266a2513b182d7b65c00c833cf6bfa33fa5237021c40b1fb98ea23ae04828b",
     "fixation_nominal_threshold": "f03d380ae3d6863ec616161576b6bdcb5a64e32edae4d23637fb581be584d3e0",
-    "fixation_pixels": "6621438604e1e9194ec295126aea49ce09e188cf6d1b3e29aa56b4f3f042063a",
-    "fixation_targets": "df1db8a2aa600b023c455f57d22d5d8fcda9dac4dec071feec992f7d4b1bdf65",
-    "frames_features": "985a666e733262e3c5c3e3094793ff4a18cf51ad43c24f729b4462def4dcfade",
-    "frames_pixels": "24f4677a9c0f3af78818385780d9c058ba2482c06553cba5a6f27a41e0afebef",
-    "head_both": "ddc06ae9d40d50fc298b15ce027d57f277320006f533bb1c45fdeba5c98d0542",
+    "fixation_pixels": "36caf20fd4ed43650367dc98c17cd1d51791f8f0226e273c2a68a620fcb8e39b",
+    "fixation_targets": "1777172189f822153d386854b8dd388726f937a26eec5959b6fa8828d11acd90",
+    "frames_features": "53b36920229b42ac1c4a5d1f1bb90c0c1543e936a4346cebe569db889f54ef50",
+    "frames_pixels": "176443fd68e296907151d2f1128ff3cb7a4b7e63220560e661865f67bf6cdb94",
+    "head_both": "5364770ce5e1b60d6bd47fc7f5f6f1f26db8dcafbeaf69909f5b527d11252929",
 }
 
 
