@@ -11,7 +11,7 @@ import pytest
 from conftest import motor_vector
 from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_INDEX, MOTOR_LO, MOTORS, N_MOTORS
 from dijit_gym.sim import BuildParams, SimHead
-from dijit_gym.sim.build import LOAD_EFFECT_RANGES, OVERSHOOT_KNOT_DEG, motor_kind, per_motor
+from dijit_gym.sim.build import LOAD_EFFECT_RANGES, OVERSHOOT_FACTOR_MAX, OVERSHOOT_KNOT_DEG, motor_kind, per_motor
 from dijit_gym.sim.servo import TRACK_GRID_DEG
 from dijit_gym.sim.tick_loop import c_kernel_available
 
@@ -125,8 +125,9 @@ def test_the_overshoot_share_varies_along_the_travel_and_repeats_at_each_stop():
     scale = varied.build.overshoot_scale()
     assert np.all(scale[LEFT_TILT] == 1.0) and scale[LEFT_PAN].min() > 0
     step = int(OVERSHOOT_KNOT_DEG)
-    knots = scale[LEFT_PAN][::step]  # gamma draws of mean 1, sd overshoot_cv, at every knot
-    assert knots.mean() == pytest.approx(1.0, abs=0.25) and knots.std() == pytest.approx(1.0, abs=0.3)
+    knots = scale[LEFT_PAN][::step]  # gamma draws of mean 1, sd overshoot_cv (before the cap), at every knot
+    assert knots.mean() == pytest.approx(0.9, abs=0.25) and 0.5 < knots.std() < 1.0
+    assert knots.max() == pytest.approx(OVERSHOOT_FACTOR_MAX)  # a draw of 2.5 or more is held at the cap
     inner = np.diff(scale[LEFT_PAN].reshape(-1)[: step * (knots.size - 1)].reshape(-1, step), axis=1)
     assert np.allclose(np.diff(inner, axis=1), 0.0, atol=1e-12)  # straight between knots
 

@@ -131,6 +131,7 @@ STRONGEST_DISTORTIONS = tuple(
 #   repeatability SDs stay small (a factor drawn afresh for every move, tried first, made the
 #   landing SDs 2-3x the paper's). Tilt 0.
 OVERSHOOT_KNOT_DEG = 4.0  # how far along the travel the friction changes (estimate: a few degrees)
+OVERSHOOT_FACTOR_MAX = 2.5  # a stop never takes more than this times the unit's share (estimate)
 LOAD_EFFECT_RANGES = {
     "preload": {"pan": (0.0, 0.0), "tilt": (0.5, 0.9), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overtravel": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
@@ -235,8 +236,9 @@ class BuildParams:
 
     def overshoot_scale(self) -> np.ndarray:
         """(motors, len(TRACK_GRID_DEG)) factor on each motor's overshoot share at each degree it
-        stops at: gamma draws of mean 1 and coefficient of variation `overshoot_cv` (ones where that
-        is zero), one fixed draw per unit from the same digest as its track error."""
+        stops at: gamma draws of mean 1 and coefficient of variation `overshoot_cv`, capped at
+        OVERSHOOT_FACTOR_MAX, at knots OVERSHOOT_KNOT_DEG apart, linear in between (ones where
+        `overshoot_cv` is zero); one fixed draw per unit, from a digest of its linkages and optics."""
         scale = np.ones((N_MOTORS, TRACK_GRID_DEG.size))
         cv = np.asarray(self.overshoot_cv)
         if not cv.any():
@@ -245,7 +247,8 @@ class BuildParams:
         knots = np.arange(TRACK_GRID_DEG[0], TRACK_GRID_DEG[-1] + OVERSHOOT_KNOT_DEG, OVERSHOOT_KNOT_DEG)
         for i in np.flatnonzero(cv):
             shape = 1.0 / cv[i] ** 2
-            scale[i] = np.interp(TRACK_GRID_DEG, knots, rng.gamma(shape, 1.0 / shape, knots.size))
+            draw = np.minimum(rng.gamma(shape, 1.0 / shape, knots.size), OVERSHOOT_FACTOR_MAX)
+            scale[i] = np.interp(TRACK_GRID_DEG, knots, draw)
         return scale
 
     def _unit_digest(self, salt: str) -> int:
