@@ -18,6 +18,12 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
 - line_noise: `benchmarks/bench_line_noise.py` on this checkout and on the last commit whose
   frames had no leading delimiter (LINE_NOISE_BEFORE, extracted with `git archive`).
 
+Every section records the twin version it was measured on (`twin_version`; sections without it are
+version 1's). When the controller section is remeasured on a new twin version, the previous one is
+kept as `controller_twinN`: the tables of sections still measured on version N (the PPO agents, the
+ablations) compare against the controller of their own twin, and the shape table sets the two
+twins side by side.
+
 BANDS below states, once, the range each figure must lie in; tests/test_figures.py checks the
 recorded file against them (and, marked slow, a fresh run). Timings depend on the machine and
 its load: their bands are wide and the file records the machine.
@@ -45,6 +51,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # the other benchmark scripts, importable by name
 
 from machine_info import machine_info  # noqa: E402
+
+from dijit_gym import TWIN_VERSION  # noqa: E402
 
 ROOT = HERE.parent
 DEFAULT_OUT = HERE / "results" / "figures.json"
@@ -551,6 +559,65 @@ def error_budget_table(variants: dict) -> str:
     return "\n".join(rows)
 
 
+def twin_version_of(section: dict) -> int:
+    """The twin version a section was measured on (files from before it was recorded: 1)."""
+    return int(section.get("twin_version", 1))
+
+
+def controller_of(figures: dict, section: str) -> dict:
+    """The controller section measured on the same twin version as `section`."""
+    version, current = twin_version_of(figures[section]), figures["controller"]
+    return current if twin_version_of(current) == version else figures[f"controller_twin{version}"]
+
+
+def paper_shape(key: str, cam: str) -> float:
+    """The paper's value of a shape-table statistic for one eye (the real head, homography)."""
+    from dijit_gym.evaluation.report import PAPER
+
+    eye = PAPER["eyes"][cam]
+    primary = eye["primary"]
+    return {
+        "primary_mean_deg": primary["mean_deg"],
+        "primary_frac_lt_1": primary["frac_lt_1"],
+        "primary_frac_lt_2": primary["frac_lt_2"],
+        "fig5_ratio": primary["bins"]["12+"] / primary["bins"]["0-6"],
+        "std_over_mean": primary["std_deg"] / primary["mean_deg"],
+        "corrective_mean_deg": eye["corrective"]["mean_deg"],
+    }[key]
+
+
+# Each statistic: its label, format and the target issue 10 set for the twin.
+SHAPE_LABELS = {
+    "primary_mean_deg": ("mean primary error, deg", "{:.2f}", "paper -0.2 / +0.25"),
+    "primary_frac_lt_1": ("share below 1 deg", "{:.0%}", "42-65 %"),
+    "primary_frac_lt_2": ("share below 2 deg", "{:.0%}", "75-95 %"),
+    "fig5_ratio": ("> 12 deg bin over < 6 deg bin", "{:.2f}", ">= 1.25"),
+    "std_over_mean": ("std / mean", "{:.2f}", ">= 0.58"),
+    "corrective_mean_deg": ("after the corrective saccade, deg", "{:.2f}", "0.75-1.10"),
+}
+
+
+def shape_table(figures: dict) -> str:
+    """The homography's error shape, mean over the controller builds, left / right: the paper, the
+    previous twin version (where recorded) and this one."""
+    current = figures["controller"]
+    version = twin_version_of(current)
+    columns = [(f"twin version {version}", current)]
+    if f"controller_twin{version - 1}" in figures:
+        columns.insert(0, (f"twin version {version - 1}", figures[f"controller_twin{version - 1}"]))
+
+    def mean(section: dict, cam: str, key: str) -> float:
+        return statistics.fmean(section["homography"][str(b)][cam][key] for b in CONTROLLER_BUILDS)
+
+    header = "| statistic | paper | target | " + " | ".join(name for name, _ in columns) + " |"
+    rows = [header, "|---" * (3 + len(columns)) + "|"]
+    for key, (label, fmt, target) in SHAPE_LABELS.items():
+        cells = [" / ".join(fmt.format(paper_shape(key, cam)) for cam in EYES), target]
+        cells += [" / ".join(fmt.format(mean(section, cam, key)) for cam in EYES) for _, section in columns]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
 def ppo_table(f: dict, controller: dict) -> str:
     b0, rnd = f["build0"], controller["random"]["0"]
     primary = " / ".join(f"{b0[c]['primary_mean_deg']:.2f} (sd {b0[c]['primary_sd_deg']:.2f})" for c in EYES)
@@ -649,7 +716,8 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     train = figures["training_bench"]
     readme = {
         "controller table": controller_table(figures["controller"]),
-        "ppo table": ppo_table(ppo_f, figures["controller"]),
+        "shape table": shape_table(figures),
+        "ppo table": ppo_table(ppo_f, controller_of(figures, "ppo")),
         "bench table": bench_table(bench),
         "error budget": error_budget_table(v),
         "render floor": f"{bench['c']['pixels']['render_floor_ms_per_image']:.2f} ms per 84x84 image",
@@ -679,7 +747,7 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     ]
     readme["hardware link"] = hardware_link_text(figures["hardware_link"])
     agents_md = {"ppo seeds": seeds, "training bench": "\n".join(rows)}
-    agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, figures["controller"])
+    agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, controller_of(figures, "ablations"))
     hardware_md = {"line noise table": line_noise_table(figures["line_noise"])}
     return (
         {name: ("README.md", text) for name, text in readme.items()}
@@ -729,6 +797,10 @@ def main(argv=None) -> int:
             result["section_wall_s"] = round(time.perf_counter() - t0, 1)
             result["machine"] = machine
             result["measured_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+            result["twin_version"] = TWIN_VERSION
+            previous = figures.get(name)
+            if name == "controller" and previous is not None and twin_version_of(previous) != TWIN_VERSION:
+                figures[f"controller_twin{twin_version_of(previous)}"] = previous  # for its twin's tables
             figures[name] = result
             args.out.parent.mkdir(parents=True, exist_ok=True)
             tmp_file = args.out.with_suffix(".tmp")

@@ -127,7 +127,7 @@ def test_the_overshoot_share_varies_along_the_travel_and_repeats_at_each_stop():
     step = int(OVERSHOOT_KNOT_DEG)
     knots = scale[LEFT_PAN][::step]  # gamma draws of mean 1, sd overshoot_cv (before the cap), at every knot
     assert knots.mean() == pytest.approx(0.9, abs=0.25) and 0.5 < knots.std() < 1.0
-    assert knots.max() == pytest.approx(OVERSHOOT_FACTOR_MAX)  # a draw of 2.5 or more is held at the cap
+    assert knots.max() == pytest.approx(OVERSHOOT_FACTOR_MAX)  # a draw of 3 or more is held at the cap
     inner = np.diff(scale[LEFT_PAN].reshape(-1)[: step * (knots.size - 1)].reshape(-1, step), axis=1)
     assert np.allclose(np.diff(inner, axis=1), 0.0, atol=1e-12)  # straight between knots
 

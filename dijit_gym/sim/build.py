@@ -125,13 +125,14 @@ STRONGEST_DISTORTIONS = tuple(
 #   mesh and the printed pivots varies along the travel): a factor of mean 1 on the share, drawn per
 #   OVERSHOOT_KNOT_DEG of travel (gamma, this coefficient of variation; linear in between) once per
 #   unit, so a saccade repeated to one target lands alike while saccades to different targets land
-#   short by different shares. Pan 1.2-1.6 (twin version 2 on; zero in version 1): fitted to the
-#   paper's error shape, its horizontal errors 1.03 +/- 0.88 / 0.92 +/- 0.69 deg (heavy-tailed:
+#   short by different shares; capped at OVERSHOOT_FACTOR_MAX (an uncapped gamma tail had some
+#   stops lose most of the move). Pan 1.2-1.6 (twin version 2 on; zero in version 1): fitted to
+#   the paper's error shape, its horizontal errors 1.03 +/- 0.88 / 0.92 +/- 0.69 deg (heavy-tailed:
 #   std/mean of the 2-D error 0.74 / 0.59, where a share fixed per unit gave 0.49) while its
 #   repeatability SDs stay small (a factor drawn afresh for every move, tried first, made the
 #   landing SDs 2-3x the paper's). Tilt 0.
 OVERSHOOT_KNOT_DEG = 4.0  # how far along the travel the friction changes (estimate: a few degrees)
-OVERSHOOT_FACTOR_MAX = 2.5  # a stop never takes more than this times the unit's share (estimate)
+OVERSHOOT_FACTOR_MAX = 3.0  # a stop never takes more than this times the unit's share (estimate)
 LOAD_EFFECT_RANGES = {
     "preload": {"pan": (0.0, 0.0), "tilt": (0.5, 0.9), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overtravel": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
