@@ -75,18 +75,18 @@ MAX_STEPS = {"Dijit/FixationFrames-v2": 60, "Dijit/Head-v2": 12}  # saccade envs
 
 RECORDED_TWIN_VERSION = 2
 DIGESTS = {
-    "fixation_always": "c0d006db3e6624fafefb5c38d0ee89efe5c6f17c087cc9c52bca91ae49a11986",
+    "fixation_always": "08eba23d15cab5774fb7523d82c7fb418f7b64cea1aec6fca4ab4c6fdb575e3f",
     "fixation_both": "0f6c810de049c1e1718604a585d13d0dde6904c0fc5d5aea14b8d5840adefd67",
-    "fixation_features": "f3fd9c69b9e206cb556ef5e2f3a2bf9965b62c93e70c6c5505ca1f40ee72cb81",
+    "fixation_features": "c3944d8f6b5dde120823116a2078289b159b8f0d2eadc933637136567c2706b9",
     "fixation_hold_one_eye": "414226584ce9724f56eae79507d7ba0c74b61ef64ab069185c6b7f53c21bc695",
-    "fixation_neck_absolute": "2d9420696c69dd24bd30256a55d4e52d8d5b923806b929d1fb6cf99c823e2fd0",
-    "fixation_never": "48266a2513b182d7b65c00c833cf6bfa33fa5237021c40b1fb98ea23ae04828b",
+    "fixation_neck_absolute": "13ad7caabc5e6b1bbbca65f557fcfe3d5332ab40960531b8526937d79d05d2e6",
+    "fixation_never": "8c9b8e6fefd0c36fc1b6f71d99cabd5d800a12024c074ffee86aa8420a662c39",
     "fixation_nominal_threshold": "f03d380ae3d6863ec616161576b6bdcb5a64e32edae4d23637fb581be584d3e0",
-    "fixation_pixels": "36caf20fd4ed43650367dc98c17cd1d51791f8f0226e273c2a68a620fcb8e39b",
-    "fixation_targets": "1777172189f822153d386854b8dd388726f937a26eec5959b6fa8828d11acd90",
-    "frames_features": "53b36920229b42ac1c4a5d1f1bb90c0c1543e936a4346cebe569db889f54ef50",
-    "frames_pixels": "176443fd68e296907151d2f1128ff3cb7a4b7e63220560e661865f67bf6cdb94",
-    "head_both": "5364770ce5e1b60d6bd47fc7f5f6f1f26db8dcafbeaf69909f5b527d11252929",
+    "fixation_pixels": "c8eef5056bc1265edb850221dde22202ddb9455359352229bed90cf78302a8fd",
+    "fixation_targets": "f83c292ac1dbee48de4f86fdba7252d3c274bfac7ae3022391c62c8b7d1b18a1",
+    "frames_features": "b03a43fa74c0abb1acbeb28cfa7e9cc886613743a3449c1b033351cb084f7329",
+    "frames_pixels": "2451f46b2cdca110c9b451d2d7b948627daa9c270115567e5d6adcd2db227971",
+    "head_both": "c946aa07da9863d3f0c938c038f1571381fb7dd215528236646b94a27d07c34b",
 }
 
 

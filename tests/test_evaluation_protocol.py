@@ -52,9 +52,13 @@ def test_trials_follow_the_protocol_and_the_corrective_rule():
     in_bin = [amplitude_bin(t[cam]["amplitude_deg"]) == BIN_LABELS[t["bin"]] for t in trials for cam in CAMERAS]
     assert np.mean(in_bin) >= 0.9
     assert len(result.repeatability) == 6
-    # Repeats of one position share the target: the same place each time, seen from home.
+    # Repeats of one position share the target: the same place each time, seen from home. Where
+    # the head lands at home depends on the move that brought it there (twin version 2: a servo's
+    # landing short depends on where it stops and how far it came), so the first repeat, which
+    # comes home from another trial, may see it from elsewhere; the repeats after it come home
+    # from the same place.
     first = [r for r in result.repeatability if r["position"] == 0]
-    assert np.ptp([r["left"]["amplitude_deg"] for r in first]) < 1.0
+    assert np.ptp([r["left"]["amplitude_deg"] for r in first[1:]]) < 1.0
     assert len(result.predict_ms) >= 16
 
 
