@@ -622,12 +622,18 @@ def ppo_table(f: dict, controller: dict) -> str:
     b0, rnd = f["build0"], controller["random"]["0"]
     primary = " / ".join(f"{b0[c]['primary_mean_deg']:.2f} (sd {b0[c]['primary_sd_deg']:.2f})" for c in EYES)
     held = ", ".join(_pair(f["held_out"][str(b)], "primary_mean_deg").replace(" ", "") for b in HELD_OUT_BUILDS)
+    homography = controller["homography"]["0"]
+    held_h = ", ".join(
+        _pair(controller["homography"][str(b)], "primary_mean_deg").replace(" ", "") for b in HELD_OUT_BUILDS
+    )
     return "\n".join(
         [
             "| policy | build 0 primary | build 0 after corrective | unseen builds 100 / 101 / 102 primary |",
             "|---|---|---|---|",
             f"| PPO features, trained on build 0, {f['timesteps'] // 1000}k saccades, mean (sd) over "
             f"{len(f['seeds'])} seeds | {primary} | {_pair(b0, 'corrective_mean_deg')} | {held} |",
+            f"| homography, calibrated on each build (twin version {twin_version_of(controller)}) "
+            f"| {_pair(homography, 'primary_mean_deg')} | {_pair(homography, 'corrective_mean_deg')} | {held_h} |",
             f"| random actions | {_pair(rnd, 'primary_mean_deg')} | {_pair(rnd, 'corrective_mean_deg')} | |",
         ]
     )
