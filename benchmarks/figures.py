@@ -564,6 +564,16 @@ def twin_version_of(section: dict) -> int:
     return int(section.get("twin_version", 1))
 
 
+def record_section(figures: dict, name: str, result: dict, twin_version: int = TWIN_VERSION) -> None:
+    """Put a freshly measured section into `figures`, marked with the twin version; a controller
+    section of another twin version that it replaces stays, as `controller_twinN`."""
+    result["twin_version"] = twin_version
+    previous = figures.get(name)
+    if name == "controller" and previous is not None and twin_version_of(previous) != twin_version:
+        figures[f"controller_twin{twin_version_of(previous)}"] = previous  # for its twin's tables
+    figures[name] = result
+
+
 def controller_of(figures: dict, section: str) -> dict:
     """The controller section measured on the same twin version as `section`."""
     version, current = twin_version_of(figures[section]), figures["controller"]
@@ -803,11 +813,7 @@ def main(argv=None) -> int:
             result["section_wall_s"] = round(time.perf_counter() - t0, 1)
             result["machine"] = machine
             result["measured_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-            result["twin_version"] = TWIN_VERSION
-            previous = figures.get(name)
-            if name == "controller" and previous is not None and twin_version_of(previous) != TWIN_VERSION:
-                figures[f"controller_twin{twin_version_of(previous)}"] = previous  # for its twin's tables
-            figures[name] = result
+            record_section(figures, name, result)
             args.out.parent.mkdir(parents=True, exist_ok=True)
             tmp_file = args.out.with_suffix(".tmp")
             tmp_file.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n")

@@ -24,8 +24,20 @@ def recorded():
 
 
 def test_every_section_is_recorded_and_every_figure_lies_in_its_band(recorded):
-    assert set(recorded) == set(figures.SECTIONS)
+    kept = {f"controller_twin{v}" for v in range(figures.TWIN_VERSION)}  # older twins' controllers
+    assert set(figures.SECTIONS) <= set(recorded) <= set(figures.SECTIONS) | kept
     assert figures.check_bands(recorded) == []
+
+
+def test_a_section_of_an_older_twin_compares_with_that_twins_controller():
+    recorded = {"controller": {"homography": "v1"}, "ppo": {}}  # neither says its version: 1
+    figures.record_section(recorded, "controller", {"homography": "v2"}, twin_version=2)
+    assert recorded["controller_twin1"] == {"homography": "v1"} and recorded["controller"]["twin_version"] == 2
+    assert figures.controller_of(recorded, "ppo")["homography"] == "v1"
+    figures.record_section(recorded, "ppo", {}, twin_version=2)
+    assert figures.controller_of(recorded, "ppo")["homography"] == "v2"
+    figures.record_section(recorded, "controller", {"homography": "v2, again"}, twin_version=2)
+    assert recorded["controller_twin1"] == {"homography": "v1"}  # the same twin's rerun replaces it
 
 
 def test_the_docs_quote_the_recorded_figures(recorded):
