@@ -112,9 +112,12 @@ def test_identify_recovers_the_seeded_build_and_beats_the_design_build(sweep, id
     assert code == 0
     report = json.loads(out.read_text())["payload"]["identification"]
     floor = reprojection_rms(cal.observations, SIZE, true)  # the true build, board pose refitted
+    # Since twin version 2 the share by which a servo lands short depends on where it stops (a table
+    # per unit) and the fit keeps design servos, so each view's landing differs by its own amount:
+    # about 1.4x the floor here (1.0x on version 1, whose landing depended on the move only).
     for cam in CAMERAS:
         assert report["rms_px"][cam] < 0.35 * report["design_rms_px"][cam]
-        assert report["rms_px"][cam] < 1.2 * floor[cam]
+        assert report["rms_px"][cam] < 1.6 * floor[cam]
     truth = dict(zip([p.name for p in PARAMETERS], to_vector(true)))
     observed = [p for p in report["parameters"] if p["observed"]]
     assert len(observed) >= 12

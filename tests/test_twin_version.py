@@ -32,7 +32,7 @@ def env():
 
 def test_a_simulated_head_has_the_twin_version_a_hardware_head_none(env):
     head = env.unwrapped.head
-    assert head.twin_version == sim.TWIN_VERSION == 1
+    assert head.twin_version == sim.TWIN_VERSION == 2
     assert sim.twin_version_of(head) == sim.TWIN_VERSION
     assert sim.twin_version_of(object()) is None  # not a simulated head: no twin version
 

@@ -79,10 +79,17 @@ def camera_of(index: int) -> str:
     return CAMERAS[index // N_PER_EYE]
 
 
+# Load effects drawn as a table per unit (a potentiometer's track error, the overshoot's factor
+# along the travel): the design head has none, since a table drawn for the design geometry would
+# stand for no unit.
+UNIT_TABLES = ("track_sd_deg", "overshoot_cv")
+
+
 def design_build(name: str = "design") -> BuildParams:
     """The design head without manufacturing deviations: design linkages and optical offset,
     datasheet deadband, design play and repeatability, load effects at the middle of their intended
-    ranges (`LOAD_EFFECT_RANGES`) where the twin's builds have them, no track error, no distortion."""
+    ranges (`LOAD_EFFECT_RANGES`) where the twin's builds have them, none of the per-unit tables
+    (`UNIT_TABLES`), no distortion."""
     linkage = EyeLinkage(
         pan=b.DESIGN_PAN,
         tilt=b.DESIGN_TILT,
@@ -96,7 +103,7 @@ def design_build(name: str = "design") -> BuildParams:
     middle = {
         field: tuple(float(np.mean(ranges[b.motor_kind(spec.name)])) for spec in MOTORS)
         for field, ranges in b.LOAD_EFFECT_RANGES.items()
-        if field != "track_sd_deg" and any(any(getattr(d, field)) for d in drawn)
+        if field not in UNIT_TABLES and any(any(getattr(d, field)) for d in drawn)
     }
     return BuildParams(
         name=name,
