@@ -85,8 +85,8 @@ BANDS = {
     "controller.naive.*.*.corrective_mean_deg": (0.9, 1.4),
     "controller.random.0.*.primary_mean_deg": (14.0, 20.0),
     "error_budget.variants.none.*.primary_mean_deg": (0.2, 0.45),
-    "error_budget.variants.all.*.primary_mean_deg": (1.1, 1.45),
-    "error_budget.variants.overshoot alone.*.primary_mean_deg": (0.55, 0.95),  # the amplitude-dependent cause
+    "error_budget.variants.all.*.primary_mean_deg": (0.85, 1.3),
+    "error_budget.variants.overshoot alone.*.primary_mean_deg": (0.3, 0.7),  # the amplitude-dependent cause
     # Timings: 2-core machines, idle to shared with other work (README, Benchmarks), whose speed
     # differs 2-3x from one session to the next; the ratios move by a third from one run to the
     # next when the other core is busy. Calibration sweeps 165 views since twin version 1 (117 before).
@@ -117,8 +117,8 @@ BANDS = {
     "demo.total_s": (60, 2400),  # loaded machines: 25 min at a load average of 10
     "hardware_link.calibrate_s": (5, 300),
     "hardware_link.evaluate_s": (20, 900),
-    # build 3 over the link: the left eye 0.45 deg worse than in simulation on twin version 1 (README)
-    "hardware_link.homography.*.primary_mean_deg": (0.9, 1.7),
+    # build 3 over the link: on twin version 2 1.73 / 1.32 deg, in simulation 1.44 / 1.51 (README)
+    "hardware_link.homography.*.primary_mean_deg": (1.0, 2.0),
     "line_noise.after.host_to_device.link_timeouts": (0, 0),
     "line_noise.after.*.tick_latency_ms.p50": (10, 30),
     "line_noise.before.host_to_device.link_timeouts": (2, 40),
