@@ -100,14 +100,14 @@ another with the same kwargs, and give vector envs factories (`gym.make_vec`, `S
 
 ## Version history
 The `-vN` of every id is the twin version (`dijit_gym.TWIN_VERSION`).
-- v2: the servos' landing error takes the real head's shape. The share of a move by which a pan
-  servo lands short now depends on where it stops (friction that changes along the travel: a
-  factor of mean 1 per unit, drawn at knots 4 deg apart), tilt lands short by at most 2 % of the
-  move (was 1-5 %), and the pan potentiometer's track error is 0.1-0.2 deg (was 0.18-0.32). The
-  homography controller's error becomes pan-dominated and heavy-tailed as the paper's (std/mean
-  and the share below 1 deg within the paper's bands) while saccades repeated to one target
-  still land alike. Every seeded build's id changes; the nominal build is unchanged. v1 files
-  are refused: recalibrate, retrain.
+- v2: the servos' landing error closer to the real head's shape. The share of a move by which a
+  pan servo lands short now depends on where it stops (friction that changes along the travel: a
+  factor of mean 1 per unit, at most 3, drawn at knots 4 deg apart), tilt lands short by at most
+  2 % of the move (was 1-5 %), and the pan potentiometer's track error is 0.1-0.2 deg (was
+  0.18-0.32). The homography controller's error becomes pan-dominated and heavier-tailed (its
+  share below 1 deg and std/mean move into or next to the paper's bands: README, the shape
+  table) while saccades repeated to one target still land alike. Every seeded build's id
+  changes; the nominal build is unchanged. v1 files are refused: recalibrate, retrain.
 - v1 (twin fidelity v2): each seeded build also draws lens distortion (radial and tangential,
   rendered into the images) and servo load effects (tilt preload, amplitude-proportional landing
   error, potentiometer track error, static friction), with less per-move servo scatter and pan
