@@ -167,6 +167,13 @@ def test_the_amplitude_plot_draws_the_paper_s_bin_means_beside_the_run_s():
             ours = lines["mean per bin"].get_ydata()
             kept = [r[cam] for r in records if not r[cam].get("lost") and r[cam]["amplitude_deg"] >= 12]
             assert ours[-1] == pytest.approx(np.mean([e["primary_deg"] for e in kept]))  # lost trials left out
+            shown = [r[cam] for r in records if not r[cam].get("lost")]
+            assert len(ax.collections[0].get_offsets()) == len(shown)  # nor drawn,
+            lost = len(records) - len(shown)
+            mean = np.mean([e["primary_deg"] for e in shown])
+            assert f"mean {mean:.2f} deg" in ax.get_title() and (f"{lost} lost left out" in ax.get_title()) == (
+                lost > 0
+            )
     finally:
         import matplotlib.pyplot as plt
 

@@ -11,7 +11,8 @@ from dijit_gym.head import CAMERAS
 
 
 def amplitude_error_figure(records: list[dict], title: str = ""):
-    """A matplotlib Figure: each trial's primary error (filled) and error after correction (ring)."""
+    """A matplotlib Figure: each trial's primary error (filled) and error after correction (ring).
+    Trials whose target the eye's detector lost are left out, as from the report's statistics."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -19,10 +20,12 @@ def amplitude_error_figure(records: list[dict], title: str = ""):
 
     fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.6), sharey=True, constrained_layout=True)
     for ax, cam in zip(axes, CAMERAS, strict=True):
-        amp = np.array([r[cam]["amplitude_deg"] for r in records], dtype=float)
-        primary = np.array([r[cam]["primary_deg"] for r in records], dtype=float)
-        final = np.array([r[cam]["corrective_deg"] for r in records], dtype=float)
-        corrected = np.array([r[cam]["corrected"] for r in records], dtype=bool)
+        lost = sum(bool(r[cam].get("lost")) for r in records)
+        records_kept = [r for r in records if not r[cam].get("lost")]
+        amp = np.array([r[cam]["amplitude_deg"] for r in records_kept], dtype=float)
+        primary = np.array([r[cam]["primary_deg"] for r in records_kept], dtype=float)
+        final = np.array([r[cam]["corrective_deg"] for r in records_kept], dtype=float)
+        corrected = np.array([r[cam]["corrected"] for r in records_kept], dtype=bool)
         ax.scatter(amp, primary, s=14, color="tab:blue", label="primary saccade")
         ax.scatter(
             amp[corrected],
@@ -32,11 +35,12 @@ def amplitude_error_figure(records: list[dict], title: str = ""):
             edgecolors="tab:red",
             label="after corrective saccade",
         )
-        _bin_means(ax, cam, amp, primary, np.array([not r[cam].get("lost") for r in records], dtype=bool))
+        _bin_means(ax, cam, amp, primary, np.ones(len(records_kept), dtype=bool))
         for edge in (6, 12):
             ax.axvline(edge, color="0.8", lw=0.8, zorder=0)
         ax.axhline(1.0, color="0.6", lw=0.8, ls="--", zorder=0)
-        ax.set_title(f"{cam} camera: mean {np.mean(primary):.2f} deg (primary)")
+        left_out = f", {lost} lost left out" if lost else ""
+        ax.set_title(f"{cam} camera: mean {np.mean(primary):.2f} deg (primary{left_out})", fontsize=10)
         ax.set_xlabel("saccade amplitude (deg)")
         ax.grid(alpha=0.25)
     axes[0].set_ylabel("error (deg)")
