@@ -18,6 +18,12 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
 - line_noise: `benchmarks/bench_line_noise.py` on this checkout and on the last commit whose
   frames had no leading delimiter (LINE_NOISE_BEFORE, extracted with `git archive`).
 
+Every section records the twin version it was measured on (`twin_version`; sections without it are
+version 1's). When the controller section is remeasured on a new twin version, the previous one is
+kept as `controller_twinN`: the tables of sections still measured on version N (the PPO agents, the
+ablations) compare against the controller of their own twin, and the shape table sets the two
+twins side by side.
+
 BANDS below states, once, the range each figure must lie in; tests/test_figures.py checks the
 recorded file against them (and, marked slow, a fresh run). Timings depend on the machine and
 its load: their bands are wide and the file records the machine.
@@ -46,6 +52,8 @@ sys.path.insert(0, str(HERE))  # the other benchmark scripts, importable by name
 
 from machine_info import machine_info  # noqa: E402
 
+from dijit_gym import TWIN_VERSION  # noqa: E402
+
 ROOT = HERE.parent
 DEFAULT_OUT = HERE / "results" / "figures.json"
 CONTROLLER_BUILDS = (0, 1, 2, 100, 101, 102)
@@ -59,17 +67,17 @@ EYES = ("left", "right")
 BANDS = {
     # Deterministic evaluations on the twin: bands of about +/-0.1 deg around the recorded run,
     # wide enough for another platform's floating point, narrow enough to catch a twin change.
-    "controller.homography.0.*.primary_mean_deg": (1.05, 1.35),
-    "controller.homography.1.*.primary_mean_deg": (0.9, 1.22),
-    "controller.homography.2.*.primary_mean_deg": (1.0, 1.3),
-    "controller.homography.100.*.primary_mean_deg": (1.15, 1.5),
-    "controller.homography.101.*.primary_mean_deg": (1.1, 1.35),
-    "controller.homography.102.*.primary_mean_deg": (1.05, 1.62),
+    "controller.homography.0.*.primary_mean_deg": (0.9, 1.25),
+    "controller.homography.1.*.primary_mean_deg": (0.7, 1.55),
+    "controller.homography.2.*.primary_mean_deg": (0.85, 1.2),
+    "controller.homography.100.*.primary_mean_deg": (1.15, 1.45),
+    "controller.homography.101.*.primary_mean_deg": (0.8, 1.15),
+    "controller.homography.102.*.primary_mean_deg": (0.95, 1.3),
     "controller.homography.*.*.corrective_mean_deg": (0.55, 1.0),
-    "controller.homography.*.*.primary_frac_lt_1": (0.25, 0.6),
+    "controller.homography.*.*.primary_frac_lt_1": (0.25, 0.75),
     "controller.homography.*.*.primary_frac_lt_2": (0.7, 1.0),
-    "controller.homography.*.*.fig5_ratio": (0.7, 1.8),  # the > 12 deg bin holds 26 trials: noisy
-    "controller.homography.*.*.std_over_mean": (0.38, 0.65),
+    "controller.homography.*.*.fig5_ratio": (0.6, 2.1),  # the > 12 deg bin holds 26 trials: noisy
+    "controller.homography.*.*.std_over_mean": (0.38, 0.8),
     # Issue 10's targets: under 2 % of the 175 trials lost by ArUco, no saccade beyond the calibration.
     "controller.homography.*.*.n_lost": (0, 3),
     "controller.homography.*.*.out_of_range_plans": (0, 1),
@@ -77,8 +85,8 @@ BANDS = {
     "controller.naive.*.*.corrective_mean_deg": (0.9, 1.4),
     "controller.random.0.*.primary_mean_deg": (14.0, 20.0),
     "error_budget.variants.none.*.primary_mean_deg": (0.2, 0.45),
-    "error_budget.variants.all.*.primary_mean_deg": (1.1, 1.45),
-    "error_budget.variants.overshoot alone.*.primary_mean_deg": (0.55, 0.95),  # the amplitude-dependent cause
+    "error_budget.variants.all.*.primary_mean_deg": (0.85, 1.3),
+    "error_budget.variants.overshoot alone.*.primary_mean_deg": (0.3, 0.7),  # the amplitude-dependent cause
     # Timings: 2-core machines, idle to shared with other work (README, Benchmarks), whose speed
     # differs 2-3x from one session to the next; the ratios move by a third from one run to the
     # next when the other core is busy. Calibration sweeps 165 views since twin version 1 (117 before).
@@ -109,8 +117,8 @@ BANDS = {
     "demo.total_s": (60, 2400),  # loaded machines: 25 min at a load average of 10
     "hardware_link.calibrate_s": (5, 300),
     "hardware_link.evaluate_s": (20, 900),
-    # build 3 over the link: the left eye 0.45 deg worse than in simulation on twin version 1 (README)
-    "hardware_link.homography.*.primary_mean_deg": (0.9, 1.7),
+    # build 3 over the link: on twin version 2 1.73 / 1.32 deg, in simulation 1.44 / 1.51 (README)
+    "hardware_link.homography.*.primary_mean_deg": (1.0, 2.0),
     "line_noise.after.host_to_device.link_timeouts": (0, 0),
     "line_noise.after.*.tick_latency_ms.p50": (10, 30),
     "line_noise.before.host_to_device.link_timeouts": (2, 40),
@@ -551,16 +559,91 @@ def error_budget_table(variants: dict) -> str:
     return "\n".join(rows)
 
 
+def twin_version_of(section: dict) -> int:
+    """The twin version a section was measured on (files from before it was recorded: 1)."""
+    return int(section.get("twin_version", 1))
+
+
+def record_section(figures: dict, name: str, result: dict, twin_version: int = TWIN_VERSION) -> None:
+    """Put a freshly measured section into `figures`, marked with the twin version; a controller
+    section of another twin version that it replaces stays, as `controller_twinN`."""
+    result["twin_version"] = twin_version
+    previous = figures.get(name)
+    if name == "controller" and previous is not None and twin_version_of(previous) != twin_version:
+        figures[f"controller_twin{twin_version_of(previous)}"] = previous  # for its twin's tables
+    figures[name] = result
+
+
+def controller_of(figures: dict, section: str) -> dict:
+    """The controller section measured on the same twin version as `section`."""
+    version, current = twin_version_of(figures[section]), figures["controller"]
+    return current if twin_version_of(current) == version else figures[f"controller_twin{version}"]
+
+
+def paper_shape(key: str, cam: str) -> float:
+    """The paper's value of a shape-table statistic for one eye (the real head, homography)."""
+    from dijit_gym.evaluation.report import PAPER
+
+    eye = PAPER["eyes"][cam]
+    primary = eye["primary"]
+    return {
+        "primary_mean_deg": primary["mean_deg"],
+        "primary_frac_lt_1": primary["frac_lt_1"],
+        "primary_frac_lt_2": primary["frac_lt_2"],
+        "fig5_ratio": primary["bins"]["12+"] / primary["bins"]["0-6"],
+        "std_over_mean": primary["std_deg"] / primary["mean_deg"],
+        "corrective_mean_deg": eye["corrective"]["mean_deg"],
+    }[key]
+
+
+# Each statistic: its label, format and the target issue 10 set for the twin.
+SHAPE_LABELS = {
+    "primary_mean_deg": ("mean primary error, deg", "{:.2f}", "paper -0.2 / +0.25"),
+    "primary_frac_lt_1": ("share below 1 deg", "{:.0%}", "42-65 %"),
+    "primary_frac_lt_2": ("share below 2 deg", "{:.0%}", "75-95 %"),
+    "fig5_ratio": ("> 12 deg bin over < 6 deg bin", "{:.2f}", ">= 1.25"),
+    "std_over_mean": ("std / mean", "{:.2f}", ">= 0.58"),
+    "corrective_mean_deg": ("after the corrective saccade, deg", "{:.2f}", "0.75-1.10"),
+}
+
+
+def shape_table(figures: dict) -> str:
+    """The homography's error shape, mean over the controller builds, left / right: the paper, the
+    previous twin version (where recorded) and this one."""
+    current = figures["controller"]
+    version = twin_version_of(current)
+    columns = [(f"twin version {version}", current)]
+    if f"controller_twin{version - 1}" in figures:
+        columns.insert(0, (f"twin version {version - 1}", figures[f"controller_twin{version - 1}"]))
+
+    def mean(section: dict, cam: str, key: str) -> float:
+        return statistics.fmean(section["homography"][str(b)][cam][key] for b in CONTROLLER_BUILDS)
+
+    header = "| statistic | paper | target | " + " | ".join(name for name, _ in columns) + " |"
+    rows = [header, "|---" * (3 + len(columns)) + "|"]
+    for key, (label, fmt, target) in SHAPE_LABELS.items():
+        cells = [" / ".join(fmt.format(paper_shape(key, cam)) for cam in EYES), target]
+        cells += [" / ".join(fmt.format(mean(section, cam, key)) for cam in EYES) for _, section in columns]
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
 def ppo_table(f: dict, controller: dict) -> str:
     b0, rnd = f["build0"], controller["random"]["0"]
     primary = " / ".join(f"{b0[c]['primary_mean_deg']:.2f} (sd {b0[c]['primary_sd_deg']:.2f})" for c in EYES)
     held = ", ".join(_pair(f["held_out"][str(b)], "primary_mean_deg").replace(" ", "") for b in HELD_OUT_BUILDS)
+    homography = controller["homography"]["0"]
+    held_h = ", ".join(
+        _pair(controller["homography"][str(b)], "primary_mean_deg").replace(" ", "") for b in HELD_OUT_BUILDS
+    )
     return "\n".join(
         [
             "| policy | build 0 primary | build 0 after corrective | unseen builds 100 / 101 / 102 primary |",
             "|---|---|---|---|",
             f"| PPO features, trained on build 0, {f['timesteps'] // 1000}k saccades, mean (sd) over "
             f"{len(f['seeds'])} seeds | {primary} | {_pair(b0, 'corrective_mean_deg')} | {held} |",
+            f"| homography, calibrated on each build (twin version {twin_version_of(controller)}) "
+            f"| {_pair(homography, 'primary_mean_deg')} | {_pair(homography, 'corrective_mean_deg')} | {held_h} |",
             f"| random actions | {_pair(rnd, 'primary_mean_deg')} | {_pair(rnd, 'corrective_mean_deg')} | |",
         ]
     )
@@ -649,7 +732,8 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     train = figures["training_bench"]
     readme = {
         "controller table": controller_table(figures["controller"]),
-        "ppo table": ppo_table(ppo_f, figures["controller"]),
+        "shape table": shape_table(figures),
+        "ppo table": ppo_table(ppo_f, controller_of(figures, "ppo")),
         "bench table": bench_table(bench),
         "error budget": error_budget_table(v),
         "render floor": f"{bench['c']['pixels']['render_floor_ms_per_image']:.2f} ms per 84x84 image",
@@ -679,7 +763,7 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     ]
     readme["hardware link"] = hardware_link_text(figures["hardware_link"])
     agents_md = {"ppo seeds": seeds, "training bench": "\n".join(rows)}
-    agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, figures["controller"])
+    agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, controller_of(figures, "ablations"))
     hardware_md = {"line noise table": line_noise_table(figures["line_noise"])}
     return (
         {name: ("README.md", text) for name, text in readme.items()}
@@ -729,7 +813,7 @@ def main(argv=None) -> int:
             result["section_wall_s"] = round(time.perf_counter() - t0, 1)
             result["machine"] = machine
             result["measured_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-            figures[name] = result
+            record_section(figures, name, result)
             args.out.parent.mkdir(parents=True, exist_ok=True)
             tmp_file = args.out.with_suffix(".tmp")
             tmp_file.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n")

@@ -8,9 +8,9 @@ recorded on this repository at commit 23a46a3 (the env before its refactor onto 
 `git archive 23a46a3` into a scratch folder, this file copied in), MuJoCo 4.1.0 on x86-64, by running
 `python tests/test_env_digests.py` there, which prints the table. They belong to the twin
 version named below: when the twin's behaviour changes on purpose (and TWIN_VERSION with it),
-re-record them (the version 1 digests: on the commit that made it); when they change for any
+re-record them (versions 1 and 2: on the commit that made each); when they change for any
 other reason, the env's behaviour changed. The two nominal-build cases kept their version 0
-digests through version 1 (the nominal build did not change).
+digests through versions 1 and 2 (the nominal build did not change).
 """
 
 from __future__ import annotations
@@ -30,12 +30,12 @@ SMALL = {"image_size": (64, 48), "obs_image_size": (16, 16)}
 # name: (env id, make kwargs, episodes as (reset seed or None, reset options or None))
 CASES = {
     "fixation_features": (
-        "Dijit/Fixation-v1",
+        "Dijit/Fixation-v2",
         {},
         [(0, None), (None, None), (None, None), (None, {"start": "previous"}), (7, None), (None, None)],
     ),
     "fixation_targets": (
-        "Dijit/Fixation-v1",
+        "Dijit/Fixation-v2",
         {"build": 2},
         [
             (3, {"target": {"amplitude_deg": 12.0, "direction_deg": 45.0}}),
@@ -44,49 +44,49 @@ CASES = {
             (None, {"target": {"amplitude_deg": 0.5}}),
         ],
     ),
-    "fixation_always": ("Dijit/Fixation-v1", {"corrective": "always"}, [(1, None), (None, None), (None, None)]),
-    "fixation_never": ("Dijit/Fixation-v1", {"corrective": "never"}, [(1, None), (None, None)]),
+    "fixation_always": ("Dijit/Fixation-v2", {"corrective": "always"}, [(1, None), (None, None), (None, None)]),
+    "fixation_never": ("Dijit/Fixation-v2", {"corrective": "never"}, [(1, None), (None, None)]),
     "fixation_nominal_threshold": (
-        "Dijit/Fixation-v1",
+        "Dijit/Fixation-v2",
         {"build": "nominal", "corrective_threshold_deg": 5.0},
         [(4, None), (None, None), (None, None)],
     ),
     "fixation_neck_absolute": (
-        "Dijit/Fixation-v1",
+        "Dijit/Fixation-v2",
         {"neck": True, "action_mode": "absolute", "max_delta_deg": 12.0},
         [(5, None), (None, {"start": "previous"})],
     ),
-    "fixation_pixels": ("Dijit/Fixation-v1", {"obs_mode": "pixels", **SMALL}, [(0, None), (None, None)]),
-    "fixation_both": ("Dijit/Fixation-v1", {"obs_mode": "both", **SMALL}, [(2, None)]),
-    "frames_features": ("Dijit/FixationFrames-v1", {}, [(0, None), (None, {"start": "previous"})]),
-    "frames_pixels": ("Dijit/FixationFrames-v1", {"obs_mode": "pixels", **SMALL}, [(1, None)]),
-    "head_both": ("Dijit/Head-v1", SMALL, [(0, None), (None, None)]),
+    "fixation_pixels": ("Dijit/Fixation-v2", {"obs_mode": "pixels", **SMALL}, [(0, None), (None, None)]),
+    "fixation_both": ("Dijit/Fixation-v2", {"obs_mode": "both", **SMALL}, [(2, None)]),
+    "frames_features": ("Dijit/FixationFrames-v2", {}, [(0, None), (None, {"start": "previous"})]),
+    "frames_pixels": ("Dijit/FixationFrames-v2", {"obs_mode": "pixels", **SMALL}, [(1, None)]),
+    "head_both": ("Dijit/Head-v2", SMALL, [(0, None), (None, None)]),
     # scripted: the left eye stays near a small target, the right one leaves it, so the corrective
     # saccade holds the left eye (corrective="if_needed")
     "fixation_hold_one_eye": (
-        "Dijit/Fixation-v1",
+        "Dijit/Fixation-v2",
         {"build": "nominal", "corrective_threshold_deg": 5.0},
         [(6, {"start": "home", "target": {"amplitude_deg": 2.0}})] * 2 + [(None, {"target": {"amplitude_deg": 3.0}})],
     ),
 }
 # fixed action sequences (cycled) where random ones would not reach a branch
 SCRIPTED = {"fixation_hold_one_eye": [(0.0, 0.0, 0.6, 0.6), (0.4, -0.4, -0.2, 0.3)]}
-MAX_STEPS = {"Dijit/FixationFrames-v1": 60, "Dijit/Head-v1": 12}  # saccade envs end by themselves
+MAX_STEPS = {"Dijit/FixationFrames-v2": 60, "Dijit/Head-v2": 12}  # saccade envs end by themselves
 
-RECORDED_TWIN_VERSION = 1
+RECORDED_TWIN_VERSION = 2
 DIGESTS = {
-    "fixation_always": "0fdfd1b72d44508c7210239954b676204b7e5602400bb62f7847cae1cccc456b",
-    "fixation_both": "71903c077141abc09c0f805b5eb9244a63aac02096213f3e6292a1d78603501a",
-    "fixation_features": "2d4a9d8e48fb395209c4836888ffae3377840f782776345edbd8cbbf6e0b0902",
+    "fixation_always": "08eba23d15cab5774fb7523d82c7fb418f7b64cea1aec6fca4ab4c6fdb575e3f",
+    "fixation_both": "0f6c810de049c1e1718604a585d13d0dde6904c0fc5d5aea14b8d5840adefd67",
+    "fixation_features": "c3944d8f6b5dde120823116a2078289b159b8f0d2eadc933637136567c2706b9",
     "fixation_hold_one_eye": "414226584ce9724f56eae79507d7ba0c74b61ef64ab069185c6b7f53c21bc695",
-    "fixation_neck_absolute": "5b12d1f7443ac07edbd07142c920aa6c60c97866350c446e9cca16eef279397b",
-    "fixation_never": "266796c7391018f1fe73e44a80d64b0be44c3736ab83df29468d43c712e69a01",
+    "fixation_neck_absolute": "13ad7caabc5e6b1bbbca65f557fcfe3d5332ab40960531b8526937d79d05d2e6",
+    "fixation_never": "8c9b8e6fefd0c36fc1b6f71d99cabd5d800a12024c074ffee86aa8420a662c39",
     "fixation_nominal_threshold": "f03d380ae3d6863ec616161576b6bdcb5a64e32edae4d23637fb581be584d3e0",
-    "fixation_pixels": "6621438604e1e9194ec295126aea49ce09e188cf6d1b3e29aa56b4f3f042063a",
-    "fixation_targets": "df1db8a2aa600b023c455f57d22d5d8fcda9dac4dec071feec992f7d4b1bdf65",
-    "frames_features": "985a666e733262e3c5c3e3094793ff4a18cf51ad43c24f729b4462def4dcfade",
-    "frames_pixels": "24f4677a9c0f3af78818385780d9c058ba2482c06553cba5a6f27a41e0afebef",
-    "head_both": "ddc06ae9d40d50fc298b15ce027d57f277320006f533bb1c45fdeba5c98d0542",
+    "fixation_pixels": "c8eef5056bc1265edb850221dde22202ddb9455359352229bed90cf78302a8fd",
+    "fixation_targets": "f83c292ac1dbee48de4f86fdba7252d3c274bfac7ae3022391c62c8b7d1b18a1",
+    "frames_features": "b03a43fa74c0abb1acbeb28cfa7e9cc886613743a3449c1b033351cb084f7329",
+    "frames_pixels": "2451f46b2cdca110c9b451d2d7b948627daa9c270115567e5d6adcd2db227971",
+    "head_both": "c946aa07da9863d3f0c938c038f1571381fb7dd215528236646b94a27d07c34b",
 }
 
 
