@@ -111,11 +111,12 @@ TRACK_GRID_DEG = np.arange(-100.0, 101.0)  # where a potentiometer track's error
 def track_reading_error(table: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
     """Each servo's track error (rad) at its angle, linear between the tabulated degrees."""
     rows = np.asarray(table, dtype=np.float64).tolist()
-    return np.array([_track_error_at(row, a) for row, a in zip(rows, np.asarray(angle_rad).tolist(), strict=True)])
+    return np.array([_table_at(row, a) for row, a in zip(rows, np.asarray(angle_rad).tolist(), strict=True)])
 
 
-def _track_error_at(row: list[float], angle_rad: float) -> float:
-    """One track's error at one angle: `np.interp` over TRACK_GRID_DEG bit for bit, in plain floats
+def _table_at(row: list[float], angle_rad: float) -> float:
+    """One servo's row of a per-degree table (its track error, its overshoot factor) at one angle:
+    `np.interp` over TRACK_GRID_DEG bit for bit, in plain floats
     (it runs for every servo of every new pulse). On this grid of whole degrees the segment is
     floor(deg) and its run exactly 1 (tests/test_servos.py checks the bits)."""
     deg = min(max(math.degrees(angle_rad), _TRACK_LO), _TRACK_HI)
@@ -212,10 +213,10 @@ class ServoElectronics:
                 continue  # no new pulse: the old potentiometer error stays
             d = draw[i]
             if overshoot is not None:
-                share = overshoot[i] if scale is None else overshoot[i] * _track_error_at(scale[i], t)
+                share = overshoot[i] if scale is None else overshoot[i] * _table_at(scale[i], t)
                 d = d - share * (t - p)
             if track is not None:
-                d = d + _track_error_at(track[i], t)
+                d = d + _table_at(track[i], t)
             if breakaway is not None:
                 # Too small a change of target to start: the servo keeps driving to where it was.
                 resting = p - pot[i]
