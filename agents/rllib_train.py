@@ -315,7 +315,7 @@ def _train_in(config: AgentConfig, out_dir: Path, *, progress_bar: bool, tensorb
                             writer.add_scalar(f"rllib/{key}", value, steps)
                 if eval_env is not None and steps >= next_eval:
                     curve.append(_evaluate(algo, config, eval_env, steps, writer))
-                    next_eval += config.eval_freq * max(1, (steps - next_eval) // config.eval_freq + 1)
+                    next_eval += config.eval_freq * ((steps - next_eval) // config.eval_freq + 1)
                 if config.checkpoint_freq and steps >= next_checkpoint:
                     atomic_write_bytes(out_dir / "checkpoints" / f"policy_{steps}.pt", policy_bytes(algo, config))
                     next_checkpoint = steps + config.checkpoint_freq

@@ -140,8 +140,11 @@ def test_the_overshoot_share_varies_along_the_travel_and_repeats_at_each_stop():
     assert np.std(shares) > 0.4  # the stop decides the share: the factor tabulated at that degree
     tabulated = [scale[LEFT_PAN][t - int(TRACK_GRID_DEG[0])] for t in targets]
     assert np.corrcoef(shares, tabulated)[0, 1] > 0.95 and shares == pytest.approx(tabulated, rel=0.2, abs=0.1)
-    assert share(-12, 8) == pytest.approx(share(-12, 8), abs=0.02)  # the same move, the same share
-    assert BuildParams.from_seed(0).overshoot_scale().shape == scale.shape
+    # The stop decides, not the start or the move's length and side: three moves ending at 8 deg.
+    assert share(-12, 8) == pytest.approx(share(0, 8), abs=0.1) and share(-12, 8) == pytest.approx(
+        share(28, 8), abs=0.1
+    )
+    assert np.any(BuildParams.from_seed(0).overshoot_scale()[LEFT_PAN] != 1.0)  # seeded builds draw a table
     plain.close(), varied.close()
 
 
