@@ -150,6 +150,13 @@ def register(subparsers) -> None:
         help="with --build: each env trains on its own build, each observed parameter drawn about its identified "
         "value with X times its standard error as sigma, seeded (default 0: the identified build itself)",
     )
+    p.add_argument(
+        "--servo-spread",
+        action="store_true",
+        default=None,
+        help="with --build-spread: each env's servos (deadband, play, load effects: what identify does not fit) "
+        "drawn as a unit's instead of the design's",
+    )
     p.add_argument("--config", default=None, metavar="JSON", help="start from this config.json instead of the preset")
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the preset's)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the preset's)")
@@ -209,6 +216,7 @@ def config_from_args(args):
         "device": args.device,
         "build_seeds": (args.build,) if args.build else tuple(args.build_seeds) if args.build_seeds else None,
         "build_spread": args.build_spread,
+        "servo_spread": args.servo_spread,
     }
     changes = {k: v for k, v in changes.items() if v is not None}
     for key, value in args.set:
@@ -267,6 +275,7 @@ def run(args) -> int:
     label = "single" if len(config.build_seeds) == 1 else "distribution"
     if args.build:
         label = Path(args.build).stem + (f"_spread{config.build_spread:g}" if config.build_spread else "")
+        label += "_servos" if config.servo_spread else ""
     engine = "_rllib" if config.engine == "rllib" else ""
     name = f"{config.agent}_{label}" if config.task == "fixation" else f"{config.task}_{config.agent}_{label}"
     out = args.out or os.path.join("runs", name + engine)

@@ -136,7 +136,9 @@ class AgentConfig:
     ending in .json a build file (`dijit identify` writes one: the twin of one unit).
     `build_spread`: with build files, each env trains on its own build drawn around the file's,
     each observed parameter within `build_spread` times its standard error
-    (`dijit_gym.identify.spread`); 0 trains on the file's build itself.
+    (`dijit_gym.identify.spread`); 0 trains on the file's build itself. `servo_spread`: with a
+    build spread, each env's servos are also drawn as a unit's (what identification does not fit)
+    instead of the design's.
     """
 
     agent: str = "features"
@@ -151,6 +153,7 @@ class AgentConfig:
     vec_env: str = "dummy"  # in-process; "subproc" runs each env in its own process
     build_seeds: tuple = (0,)
     build_spread: float = 0.0  # build files only: standard errors around the identified build
+    servo_spread: bool = False  # with build_spread: each env's servos drawn as a unit's, not the design's
     # Training env: both saccades every episode (twice the data per reset); targets as near as the
     # protocol's 0.45 m (the env's default starts at 0.6 m).
     env_kwargs: dict = dataclasses.field(
@@ -213,6 +216,11 @@ class AgentConfig:
             raise ValueError(
                 "build_spread draws builds around an identified one: every build must be a build file "
                 f"(dijit train --build FILE), got {list(self.build_seeds)}"
+            )
+        if self.servo_spread and not self.build_spread > 0:
+            raise ValueError(
+                "servo_spread draws each env's servos, whose per-unit tables follow its drawn geometry: "
+                "use it with build_spread > 0 (dijit train --build FILE --build-spread X --servo-spread)"
             )
         reserved = sorted(set(self.env_kwargs) & set(RESERVED_ENV_KWARGS))
         if reserved:

@@ -25,12 +25,13 @@ def build_kwargs(build) -> dict:
 
 def env_build(config: AgentConfig, rank: int):
     """The build of training env `rank`: `build_seeds` cycled; with `build_spread`, a build drawn
-    around that build file's, seeded by the training seed and the rank."""
+    around that build file's (with `servo_spread`, its servos too), seeded by the training seed and
+    the rank."""
     build = config.build_seeds[rank % len(config.build_seeds)]
     if config.build_spread > 0:
         from dijit_gym.identify.spread import build_around
 
-        return build_around(build, config.build_spread, [config.seed, rank])
+        return build_around(build, config.build_spread, [config.seed, rank], servos=config.servo_spread)
     return build
 
 

@@ -267,6 +267,7 @@ def build_summary(config: AgentConfig) -> dict:
     }
     if config.build_spread > 0:
         out["build_spread"] = config.build_spread
+        out["servo_spread"] = config.servo_spread
         out["env_build_ids"] = [make_build(env_build(config, i)).build_id for i in range(config.n_envs)]
     return out
 

@@ -106,18 +106,47 @@ def test_camera_poses_are_the_simulated_head_s():
     assert np.array_equal(to_vector(from_vector(design_build(), to_vector(build))), to_vector(build))
 
 
+def test_the_fit_s_jacobian_is_the_residuals_derivative(sweep):
+    """The structured Jacobian (chain rule through the joints, one column per motor value for the
+    landing offsets, the prior rows) against plain forward differences of the residuals."""
+    from dijit_gym.identify.fit import _Problem, sweep_servo_outputs
+    from dijit_gym.markers import BOARD
+
+    _, cal, _ = sweep
+    base = design_build()
+    problem = _Problem(cal.observations, SIZE, BOARD, sweep_servo_outputs(cal.observations, base))
+    problem.start(base, problem.initial_board_pose(base), np.full(len(problem.landing), 0.2))
+    problem.prior_px = 0.7
+    rng = np.random.default_rng(0)
+    z = rng.normal(0, 0.3, problem.n_z)
+    landing0 = problem.n_build + 6
+    names = [p.name for p in PARAMETERS]
+    columns = np.array(
+        [names.index("left.pan_bar.phase_deg"), names.index("right.distortion.k1"), problem.n_build + 2]
+        + [landing0, landing0 + 5, problem.n_z - 1]  # landing offsets: left pan's first and sixth, right tilt's last
+    )
+    jac = problem.jacobian(z, columns)
+    r0, h = problem.residuals(z), 1e-6
+    for k, c in enumerate(columns):
+        dz = z.copy()
+        dz[c] += h
+        numeric = (problem.residuals(dz) - r0) / h
+        assert np.allclose(jac[:, k], numeric, atol=1e-3 * np.abs(numeric).max()), c
+    assert np.count_nonzero(jac[: problem.prior_rows.start, 3]) > 0  # the offset moves its views' corners
+    assert jac[problem.prior_rows.start, 3] == 0.7  # and its prior row
+
+
 def test_identify_recovers_the_seeded_build_and_beats_the_design_build(sweep, identified):
     path, cal, true = sweep
     code, out = identified
     assert code == 0
     report = json.loads(out.read_text())["payload"]["identification"]
-    floor = reprojection_rms(cal.observations, SIZE, true)  # the true build, board pose refitted
-    # Since twin version 2 the share by which a servo lands short depends on where it stops (a table
-    # per unit) and the fit keeps design servos, so each view's landing differs by its own amount:
-    # about 1.4x the floor here (1.0x on version 1, whose landing depended on the move only).
+    floor = reprojection_rms(cal.observations, SIZE, true)  # the true build, board and landing refitted
     for cam in CAMERAS:
         assert report["rms_px"][cam] < 0.35 * report["design_rms_px"][cam]
-        assert report["rms_px"][cam] < 1.6 * floor[cam]
+        assert report["rms_px"][cam] < 1.25 * floor[cam]
+        # the servos land at each stop by their own amounts (track error, overshoot along the travel)
+        assert 0.03 < report["landing_rms_deg"][cam]["pan"] < 1.0
     truth = dict(zip([p.name for p in PARAMETERS], to_vector(true)))
     observed = [p for p in report["parameters"] if p["observed"]]
     assert len(observed) >= 12
@@ -202,12 +231,10 @@ def test_a_full_sweep_recovers_lens_distortion(tmp_path):
     result = identify(cal.observations, SIZE, progress=False)
     floor = reprojection_rms(cal.observations, SIZE, true)
     estimates = {p.name: p for p in result.parameters}
-    for cam in CAMERAS:  # 1.6x: the servos' per-unit landing tables are not fitted (see the test above)
-        assert result.rms_px[cam] < 1.6 * floor[cam] and result.rms_px[cam] < 0.3 * result.design_rms_px[cam]
+    for cam in CAMERAS:
+        assert result.rms_px[cam] < 1.25 * floor[cam] and result.rms_px[cam] < 0.3 * result.design_rms_px[cam]
         k1 = estimates[f"{cam}.distortion.k1"]
-        # se: 0.045 on the left eye since twin version 2 (below 0.03 on version 1): the unfitted
-        # landing tables leave residuals that widen it
-        assert k1.observed and abs(k1.value - lens[cam][0]) < 3 * k1.se and k1.se < 0.06
+        assert k1.observed and abs(k1.value - lens[cam][0]) < 3 * k1.se and k1.se < 0.04
     truth = dict(zip([p.name for p in PARAMETERS], to_vector(true)))
     observed = [p for p in result.parameters if p.observed]
     assert np.mean([abs(p.value - truth[p.name]) < 3 * p.se for p in observed]) >= 0.9

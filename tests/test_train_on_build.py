@@ -51,6 +51,26 @@ def test_builds_around_an_identified_one_spread_its_observed_parameters_only(tmp
         build_around(bare, 1.0, 0)
 
 
+def test_a_servo_spread_draws_each_env_s_servos_as_a_unit_s(tmp_path):
+    from dijit_gym.identify.parameters import SERVO_FIELDS
+
+    path = _identified_file(tmp_path / "unit.json")
+    geometry_only = build_around(path, 1.0, [0, 1])
+    draws = [build_around(path, 1.0, [0, k], servos=True) for k in range(6)]
+    units = [BuildParams.from_seed(k) for k in range(6)]
+    drawn_fields = [f for f in SERVO_FIELDS if len({getattr(u, f) for u in units}) > 1]  # this twin's
+    assert {"deadband_deg", "backlash_deg", "overshoot", "overshoot_cv", "track_sd_deg"} <= set(drawn_fields)
+    for field in drawn_fields:  # drawn as a unit's (not the file's), differently per env
+        assert len({getattr(d, field) for d in draws}) > 1, field
+    assert draws[1].overshoot_cv != geometry_only.overshoot_cv
+    assert np.array_equal(to_vector(draws[1]), to_vector(geometry_only))  # the same geometry draw
+    assert build_around(path, 1.0, [0, 1], servos=True) == draws[1]  # seeded
+    tables = [d.overshoot_scale()[0] for d in draws]  # the pan servos' factor tables differ per env
+    assert not np.allclose(tables[0], tables[1])
+    with pytest.raises(ValueError, match="use it with build_spread > 0"):
+        AgentConfig(build_seeds=(str(path),), servo_spread=True)
+
+
 def test_an_agent_trained_around_a_build_file_records_it_and_is_refused_on_another_twin(tmp_path):
     from agents.train import train
 
@@ -95,6 +115,7 @@ def _exit_code(argv) -> int:
         (["--build", "{tmp}/bare.json", "--build-spread", "1"], "no identification report"),
         (["--build-seeds", "3", "--build-spread", "1"], "every build must be a build file"),
         (["--build", "{tmp}/bare.json", "--build-spread", "-1"], "must be a number >= 0"),
+        (["--build", "{tmp}/bare.json", "--servo-spread"], "use it with build_spread > 0"),
         (["--build", "{tmp}/bare.json", "--build-seeds", "3"], "not allowed with argument"),
     ],
 )

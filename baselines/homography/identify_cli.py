@@ -11,7 +11,8 @@ import dataclasses
 
 NOT_FITTED = (
     "servo deadband, play, repeatability and load effects (a one-sided static sweep cannot tell them "
-    "from the horn offsets) and the neck (at home throughout the sweep): design values"
+    "from the horn offsets; where each servo lands at each of the sweep's stops is fitted as a nuisance, "
+    "not kept) and the neck (at home throughout the sweep): design values"
 )
 
 
@@ -39,6 +40,7 @@ def report(result, calibration) -> dict:
         "design_rms_px": result.design_rms_px,
         "n_views": result.n_views,
         "n_corners": result.n_corners,
+        "landing_rms_deg": result.landing_rms_deg,
         "duration_s": round(result.duration_s, 2),
         "parameters": [dataclasses.asdict(p) for p in result.parameters],
         "board_pose": {  # fitted, head base frame (OpenCV's ChArUco object frame)
@@ -72,7 +74,8 @@ def run(args) -> int:
     for cam in result.rms_px:
         print(
             f"  {cam}: reprojection RMS {result.rms_px[cam]:.2f} px (design build {result.design_rms_px[cam]:.2f} px), "
-            f"{result.n_views[cam]} views, {result.n_corners[cam]} corners"
+            f"{result.n_views[cam]} views, {result.n_corners[cam]} corners; servo landing at the sweep's stops "
+            f"RMS {result.landing_rms_deg[cam]['pan']:.2f} deg pan, {result.landing_rms_deg[cam]['tilt']:.2f} deg tilt"
         )
     print(f"  {'parameter':34s} {'design':>11s} {'fitted':>11s} {'std err':>10s}")
     for p in result.parameters:

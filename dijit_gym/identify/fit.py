@@ -4,14 +4,22 @@ The forward model is the twin's own: the servo outputs each view left the servos
 servos replayed through the sweep's moves on the simulated head, so play and deadband land each view
 as the twin would), the build's linkages and joint stops, MuJoCo's kinematics for the camera poses
 (`dijit_gym.sim.eye_geometry`), and the build's intrinsics and lens (`CameraIntrinsics.project`).
-The board's pose relative to the head is fitted with the build (nuisance parameters).
+The board's pose relative to the head is fitted with the build (nuisance parameters), and so is
+where each servo lands at each of the sweep's stops beside where the design servos land: one
+offset per camera, swept motor and motor value, with a zero-mean prior as wide as drawn units'
+servos differ from the design's there (a potentiometer's track error, the overshoot's share along
+the travel: per unit, per stop, so the design servos cannot follow them, and fitted geometry would
+absorb them as a bias). The build keeps the design servos: an offset is known at the sweep's stops
+for the sweep's approach moves only.
 
 Steps (`scipy.optimize.least_squares`, trust-region reflective; forward-difference Jacobian
 that follows the model's structure; each parameter in units of its manufacturing spread): the
 board alone on the design build (the start, and its RMS); every parameter, plain least squares
 (fastest from afar); then a parameter whose standard error exceeds its spread is not observed by
 this sweep: it goes back to its design value, one at a time, worst first, until every one left is
-observed; a last fit of those with a robust loss (soft L1, scale three robust sigmas).
+observed; a last fit of those with a robust loss (soft L1, scale three robust sigmas). The landing
+prior weighs each offset by the corners' noise (2 px of a 640-wide image in the first fit, the
+residuals' robust sigma after it).
 
 Standard errors come from the Jacobian at the solution, cluster-robust (the corners of one view
 share that view's servo landing error, the views of one motor value its potentiometer track
@@ -31,7 +39,7 @@ import numpy as np
 
 from dijit_gym.calibration_sweep import BoardPose, SweepObservations
 from dijit_gym.head import CAMERAS, MOTOR_HI, MOTOR_LO, PAN_TILT
-from dijit_gym.identify.parameters import PARAMETERS, camera_of, design_build, from_vector, to_vector
+from dijit_gym.identify.parameters import PARAMETERS, SERVO_FIELDS, camera_of, design_build, from_vector, to_vector
 from dijit_gym.markers import BOARD, BoardSpec, board_corners_local
 from dijit_gym.sim.build import BuildParams
 from dijit_gym.sim.eye_geometry import CameraPoses, eye_intrinsics
@@ -39,8 +47,11 @@ from dijit_gym.sim.eye_geometry import CameraPoses, eye_intrinsics
 MIN_VIEWS = 12  # per camera, with at least MIN_VIEW_CORNERS corners: a tenth of the 130 of a default sweep
 MIN_VIEW_CORNERS = 6  # as the homography calibration's min_corners
 BOARD_SCALE = (0.02,) * 3 + (0.01,) * 3  # rad, m: the board pose's fit units
+PRIOR_PX = 2.0  # the landing prior's weight in the first fit: a corner's noise, pixels of a 640-wide image
 OBSERVED_MAX_SE = 1.0  # in units of a parameter's spread: above it the sweep does not pin it down
 LANDING_SAMPLES = 8  # builds drawn to estimate the spread of the servos' landing offsets
+LANDING_VIEWS = 16  # sweep views (evenly spread) they are replayed on
+LANDING_MIN_SD_DEG = 0.02  # a landing offset's prior spread at least (deg)
 
 
 class IdentificationError(ValueError):
@@ -66,6 +77,7 @@ class Identification:
     board_pose: BoardPose  # fitted, world (head base) frame
     n_views: dict  # camera -> views used
     n_corners: dict  # camera -> corners used
+    landing_rms_deg: dict  # camera -> {"pan", "tilt"}: RMS of the fitted landing offsets over the sweep's stops
     duration_s: float
 
 
@@ -113,8 +125,13 @@ def sweep_servo_outputs(observations: SweepObservations, servos: BuildParams) ->
 class _Problem:
     """The observations as flat arrays; residuals and their Jacobian for a parameter vector.
 
-    z: the build's parameters (PARAMETERS order) then the board pose's six, each in units of its
-    scale, as offsets from the start (`start(base, pose0)`).
+    z: the build's parameters (PARAMETERS order), the board pose's six, then the landing offsets
+    (one per camera, swept motor and motor value the sweep stops at: where that unit's servo lands
+    at that stop beside where the design servos do, in units of its prior spread), each as an
+    offset from the start (`start(base, pose0, landing_sd)`). The landing offsets are nuisance
+    parameters with a zero-mean prior (one residual each, `prior_px` times the offset): they take
+    up the servo's own landing at each stop (its potentiometer's track error, its overshoot along
+    the travel), which would otherwise bias the geometry.
     """
 
     JOINT_STEP_DEG = 1e-4
@@ -150,19 +167,70 @@ class _Problem:
                 ("tilt", lambda e, cam: motors[self.view[cam], PAN_TILT[cam][1]] + 500),
             )
         }
+        # Landing groups: (camera, motor index, per view the index of its motor value or -1, values).
+        self.landing = []
+        for cam in CAMERAS:
+            seen = np.unique(self.view[cam])
+            for m in PAN_TILT[cam]:
+                values, inverse = np.unique(motors[seen, m], return_inverse=True)
+                index = np.full(views, -1, dtype=np.int64)
+                index[seen] = inverse
+                self.landing.append((cam, int(m), index, values))
+        self.n_landing = sum(len(g[3]) for g in self.landing)
+        n_proj = self.clusters["view"].size
+        for name, labels in self.clusters.items():  # each prior residual is its own cluster
+            self.clusters[name] = np.concatenate([labels, labels.max() + 1 + np.arange(self.n_landing)])
+        self.prior_rows = slice(n_proj, n_proj + self.n_landing)
+        self.n_build = len(PARAMETERS)
+        self.n_z = self.n_build + len(BOARD_SCALE) + self.n_landing
         self.scale = np.array([p.scale for p in PARAMETERS])
         self.kind = [p.kind for p in PARAMETERS]
+        self.prior_px = 1.0
 
-    def start(self, base: BuildParams, pose0) -> None:
+    def start(self, base: BuildParams, pose0, landing_sd=None) -> None:
+        """Fit from `base` with the board at `pose0`; `landing_sd` (deg, one per landing group) is
+        the landing offsets' prior spread (None: no landing offsets, they stay 0)."""
         self.base, self.x0, self.pose0 = base, to_vector(base), pose0
+        self.landing_sd = np.zeros(len(self.landing)) if landing_sd is None else np.asarray(landing_sd, dtype=float)
+
+    def landing_prior(self, per_stop_deg: np.ndarray) -> np.ndarray:
+        """Per landing group, its offsets' prior spread (deg) from the per-motor spread (9,)."""
+        return np.array([max(per_stop_deg[m], LANDING_MIN_SD_DEG) for _, m, _, _ in self.landing])
+
+    def mask(self, build: bool = False, board: bool = False, landing: bool = False) -> np.ndarray:
+        """A boolean mask over z: the build's parameters, the board's, the landing offsets'."""
+        n, b = self.n_build, len(BOARD_SCALE)
+        return np.r_[np.full(n, build), np.full(b, board), np.full(self.n_landing, landing)]
 
     def build(self, z: np.ndarray, name: str | None = None) -> BuildParams:
-        return from_vector(self.base, self.x0 + np.asarray(z)[: self.x0.size] * self.scale, name=name)
+        return from_vector(self.base, self.x0 + np.asarray(z)[: self.n_build] * self.scale, name=name)
 
     def board(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rot0, origin0 = self.pose0
-        dz = np.asarray(z)[self.x0.size :] * BOARD_SCALE
+        dz = np.asarray(z)[self.n_build : self.n_build + len(BOARD_SCALE)] * BOARD_SCALE
         return cv2.Rodrigues(dz[:3].reshape(3, 1))[0] @ rot0, origin0 + dz[3:]
+
+    def landing_deg(self, z: np.ndarray) -> list[np.ndarray]:
+        """Per landing group, the offset (deg) at each of its motor values."""
+        zl, out, at = np.asarray(z)[self.n_build + len(BOARD_SCALE) :], [], 0
+        for (_, _, _, values), sd in zip(self.landing, self.landing_sd):
+            out.append(zl[at : at + len(values)] * sd)
+            at += len(values)
+        return out
+
+    def landing_rms_deg(self, z: np.ndarray) -> dict:
+        out = {cam: {} for cam in CAMERAS}
+        for (cam, m, _, _), offsets in zip(self.landing, self.landing_deg(z)):
+            out[cam][("pan", "tilt")[PAN_TILT[cam].index(m)]] = round(float(np.sqrt(np.mean(offsets**2))), 4)
+        return out
+
+    def servo(self, z: np.ndarray) -> np.ndarray:
+        """(V, 9) servo outputs: the design servos' replay plus the landing offsets."""
+        out = self.servo_out.copy()
+        for (_, m, index, _), offsets in zip(self.landing, self.landing_deg(z)):
+            seen = index >= 0
+            out[seen, m] += offsets[index[seen]]
+        return out
 
     def _project(self, build: BuildParams, poses: dict, board_pose) -> np.ndarray:
         rot_b, origin = board_pose
@@ -177,7 +245,8 @@ class _Problem:
 
     def residuals(self, z: np.ndarray) -> np.ndarray:
         build = self.build(z)
-        return self._project(build, self.poses.poses(build, self.servo_out), self.board(z))
+        projected = self._project(build, self.poses.poses(build, self.servo(z)), self.board(z))
+        return np.concatenate([projected, self.prior_px * np.asarray(z)[self.n_build + len(BOARD_SCALE) :]])
 
     def rms(self, z: np.ndarray) -> dict[str, float]:
         r = self.residuals(z)
@@ -187,14 +256,17 @@ class _Problem:
         """d residuals / d z[columns], by forward differences that use the model's structure: a
         lens or board parameter moves no camera; the two eyes' parameters move different residuals
         (so each pair is perturbed at once); a linkage parameter moves the cameras only through the
-        joint angles (chain rule through d residual / d joint angle)."""
-        n, h = self.x0.size, self.STEP
+        joint angles (chain rule through d residual / d joint angle), and so does a landing offset,
+        which moves one motor at the views of one motor value."""
+        n, h = self.n_build, self.STEP
+        landing0 = n + len(BOARD_SCALE)
         per_eye = n // len(CAMERAS)
         build, board = self.build(z), self.board(z)
-        joints = self.poses.joints_deg(build, self.servo_out)
+        servo = self.servo(z)
+        joints = self.poses.joints_deg(build, servo)
         poses = self.poses.poses_at_joints(build, joints)
         r0 = self._project(build, poses, board)
-        jac = np.zeros((r0.size, len(columns)))
+        jac = np.zeros((r0.size + self.n_landing, len(columns)))
         col_of = {int(c): k for k, c in enumerate(columns)}
 
         def bumped(indices):
@@ -203,18 +275,19 @@ class _Problem:
             return dz
 
         d_joint = []  # d residual / d (pan, tilt, roll joint) of the residual's own eye
-        if any(self.kind[int(c)] == "linkage" for c in columns if c < n):
+        if any(c >= landing0 or (c < n and self.kind[c] == "linkage") for c in map(int, columns)):
             for j in range(3):
                 q = joints.copy()
                 q[:, [j, 3 + j]] += self.JOINT_STEP_DEG
                 moved = self._project(build, self.poses.poses_at_joints(build, q), board)
                 d_joint.append((moved - r0) / self.JOINT_STEP_DEG)
         done = set()
+        self._landing_columns(jac, col_of, build, servo, joints, d_joint)
         for c in (int(c) for c in columns):
-            if c in done:
+            if c in done or c >= landing0:
                 continue
             if c >= n:  # the board
-                jac[:, col_of[c]] = (self._project(build, poses, self.board(bumped([c]))) - r0) / h
+                jac[: r0.size, col_of[c]] = (self._project(build, poses, self.board(bumped([c]))) - r0) / h
                 done.add(c)
                 continue
             pair = [e * per_eye + c % per_eye for e in range(len(CAMERAS))]
@@ -225,7 +298,7 @@ class _Problem:
             elif self.kind[c] == "geometry":
                 diff = (self._project(moved, self.poses.poses_at_joints(moved, joints), board) - r0) / h
             else:
-                dq = (self.poses.joints_deg(moved, self.servo_out) - joints) / h  # (V, 9)
+                dq = (self.poses.joints_deg(moved, servo) - joints) / h  # (V, 9)
                 diff = np.zeros_like(r0)
                 for e, cam in enumerate(CAMERAS):
                     rows, views = self.rows[cam], np.repeat(self.view[cam], 2)
@@ -236,6 +309,26 @@ class _Problem:
                 jac[rows, col_of[i]] = diff[rows]
                 done.add(i)
         return jac
+
+    def _landing_columns(self, jac, col_of, build, servo, joints, d_joint) -> None:
+        """Fill the landing offsets' columns of `jac`: d residual / d servo output of the group's
+        motor (one perturbation for all its views), split by motor value; and its prior row."""
+        at = self.n_build + len(BOARD_SCALE)
+        for (cam, m, index, values), sd in zip(self.landing, self.landing_sd):
+            cols = [at + k for k in range(len(values)) if at + k in col_of]
+            if cols:
+                moved = servo.copy()
+                moved[:, m] += self.JOINT_STEP_DEG
+                dq = (self.poses.joints_deg(build, moved) - joints) / self.JOINT_STEP_DEG
+                e = CAMERAS.index(cam)
+                rows, views = self.rows[cam], np.repeat(self.view[cam], 2)
+                diff = sum(d_joint[j][rows] * dq[views, 3 * e + j] for j in range(3)) * sd
+                value_of_row = index[views]
+                for c in cols:
+                    column = col_of[c]
+                    jac[rows, column] = np.where(value_of_row == c - at, diff, 0.0)
+                    jac[self.prior_rows.start + c - self.n_build - len(BOARD_SCALE), column] = self.prior_px
+            at += len(values)
 
     def initial_board_pose(self, build: BuildParams) -> tuple[np.ndarray, np.ndarray]:
         """The board from the view with the most corners (OpenCV's solvePnP), on `build`'s poses."""
@@ -335,18 +428,26 @@ class _Covariance:
         return cov
 
 
-def _landing_spread_deg(observations: SweepObservations, base: BuildParams, design_out: np.ndarray) -> np.ndarray:
-    """(9,) RMS over the servos `BuildParams.from_seed` draws of their mean landing offset from the
-    design servos' over the sweep's first views: what the horn offsets absorb from servos that are not
-    the design's."""
-    fields = ("deadband_deg", "backlash_deg", "preload", "overtravel", "overshoot", "overshoot_cv", "breakaway_deg")
-    head = dataclasses.replace(observations, views=observations.views[: min(10, len(observations.views))])
-    offsets = []
+def _landing_spread_deg(observations: SweepObservations, base: BuildParams) -> tuple[np.ndarray, np.ndarray]:
+    """Over the servos `BuildParams.from_seed` draws, how far they land from the design servos
+    (`base`'s) on a spread of the sweep's views: per motor (9,) the RMS of a unit's mean offset (what
+    the horn offsets absorb), and the RMS of the offset at one stop beside that mean, the
+    potentiometer's track error included (the landing offsets' prior spread)."""
+    fields = [f for f in SERVO_FIELDS if f not in ("repeatability_deg", "track_sd_deg")]  # (replayed quiet)
+    views = observations.views[:: max(1, len(observations.views) // LANDING_VIEWS)]
+    some = dataclasses.replace(observations, views=views)
+    design = sweep_servo_outputs(some, base)
+    means, per_stop, track = [], [], []
     for seed in range(1, LANDING_SAMPLES + 1):
         drawn = BuildParams.from_seed(10_000 + seed)
         servos = dataclasses.replace(base, **{f: getattr(drawn, f) for f in fields})
-        offsets.append((sweep_servo_outputs(head, servos) - design_out[: len(head.views)]).mean(axis=0))
-    return np.sqrt(np.mean(np.square(offsets), axis=0))
+        offsets = sweep_servo_outputs(some, servos) - design
+        means.append(offsets.mean(axis=0))
+        per_stop.append(offsets - means[-1])
+        track.append(drawn.track_sd_deg)
+    common = np.sqrt(np.mean(np.square(means), axis=0))
+    stop = np.sqrt(np.mean(np.square(np.concatenate(per_stop)), axis=0) + np.mean(np.square(track), axis=0))
+    return common, stop
 
 
 def _status(bar, stage: str):
@@ -372,32 +473,35 @@ def identify(
     base = base or design_build()
     n = len(PARAMETERS)
     width_scale = image_size[0] / 640  # robust-loss scales are given in pixels of a 640-wide image
-    bar = tqdm(total=6, desc="identifying", unit="step", disable=not progress)
+    bar = tqdm(total=5, desc="identifying", unit="step", disable=not progress)
     with bar:
         bar.set_postfix_str("replaying the sweep")
         servo_out = sweep_servo_outputs(observations, base)
         problem = _Problem(observations, image_size, board, servo_out)
-        problem.start(base, problem.initial_board_pose(base))
+        common, per_stop = _landing_spread_deg(observations, base)
+        problem.start(base, problem.initial_board_pose(base), problem.landing_prior(per_stop))
         bar.update(1)
 
         bar.set_postfix_str("the board on the design build")
-        free = np.r_[np.zeros(n, bool), np.ones(6, bool)]
-        z = problem.fit(np.zeros(n + 6), free, f_scale=5.0 * width_scale)
+        free = problem.mask(board=True)
+        z = problem.fit(np.zeros(problem.n_z), free, f_scale=5.0 * width_scale)
         design_rms = problem.rms(z)
         bar.update(1)
 
-        free[:] = True
+        problem.prior_px = PRIOR_PX * width_scale
+        free = problem.mask(build=True, board=True, landing=True)
         # (a start for the next steps: stop once the cost changes by less than 1e-4 a step)
         z = problem.fit(z, free, f_scale=None, max_nfev=max_nfev, progress=_status(bar, "every parameter"), ftol=1e-4)
         bar.update(1)
 
         bar.set_postfix_str("which are observed")
-        covariance = _Covariance(problem.jacobian(z, np.arange(n + 6)), problem.residuals(z), problem.clusters)
-        res = problem.residuals(z)
+        every = np.arange(problem.n_z)
+        problem.prior_px = _noise_px(problem, z, width_scale)
+        covariance = _Covariance(problem.jacobian(z, every), problem.residuals(z), problem.clusters)
         while True:
-            se = np.zeros(n + 6)
+            se = np.zeros(problem.n_z)
             se[free] = np.sqrt(np.diag(covariance.of(free, consider=False)))
-            candidates = np.where(free[:n], se[:n], -1.0)  # the board is always fitted
+            candidates = np.where(free[:n], se[:n], -1.0)  # the board and the landing are always fitted
             worst = int(np.argmax(candidates))
             if candidates[worst] <= OBSERVED_MAX_SE:
                 break
@@ -405,23 +509,18 @@ def identify(
         bar.update(1)
 
         z = np.where(free, z, 0.0)
-        mad = 1.4826 * float(np.median(np.abs(res)))
         status = _status(bar, f"the {int(free[:n].sum())} observed parameters")
-        z = problem.fit(z, free, f_scale=max(3 * mad, 0.05), max_nfev=max_nfev, progress=status)
-        cov = _Covariance(problem.jacobian(z, np.arange(n + 6)), problem.residuals(z), problem.clusters).of(free)
+        z = problem.fit(z, free, f_scale=max(3 * problem.prior_px, 0.05), max_nfev=max_nfev, progress=status)
+        cov = _Covariance(problem.jacobian(z, every), problem.residuals(z), problem.clusters).of(free)
         bar.update(1)
 
-        bar.set_postfix_str("the servos' spread")
-        landing = _landing_spread_deg(observations, base, servo_out)
-        bar.update(1)
-
-    se = np.ones(n + 6)  # a parameter not observed: its spread
+    se = np.ones(problem.n_z)  # a parameter not observed: its spread
     se[np.flatnonzero(free)] = np.sqrt(np.diag(cov))
     se = se[:n] * problem.scale
     for i, p in enumerate(PARAMETERS):
         motor = p.name.rsplit(".", 1)[-1]
         if ".horn_offset." in p.name and motor in ("pan", "tilt") and free[i]:
-            se[i] = float(np.hypot(se[i], landing[PAN_TILT[camera_of(i)][("pan", "tilt").index(motor)]]))
+            se[i] = float(np.hypot(se[i], common[PAN_TILT[camera_of(i)][("pan", "tilt").index(motor)]]))
     build = problem.build(z, name=name)
     x = to_vector(build)
     estimates = tuple(
@@ -436,6 +535,7 @@ def identify(
         board_pose=BoardPose(*problem.board(z)),
         n_views=n_views,
         n_corners={cam: int(problem.ids[cam].size) for cam in CAMERAS},
+        landing_rms_deg=problem.landing_rms_deg(z),
         duration_s=time.perf_counter() - t0,
     )
 
@@ -443,11 +543,23 @@ def identify(
 def reprojection_rms(
     observations: SweepObservations, image_size, build: BuildParams, board: BoardSpec = BOARD
 ) -> dict[str, float]:
-    """Per camera, the corners' reprojection RMS (pixels) of `build` with the board pose fitted
-    alone: for the true build of a simulated unit, the floor that detection and servo noise set."""
+    """Per camera, the corners' reprojection RMS (pixels) of `build` with the board pose and the
+    landing offsets fitted as `identify` fits them: for the true build of a simulated unit, the
+    floor that detection and the servos' scatter from view to view set."""
     check_observations(observations)
     problem = _Problem(observations, image_size, board, sweep_servo_outputs(observations, build))
-    problem.start(build, problem.initial_board_pose(build))
-    n = len(PARAMETERS)
-    free = np.r_[np.zeros(n, bool), np.ones(6, bool)]
-    return problem.rms(problem.fit(np.zeros(n + 6), free, f_scale=5.0 * image_size[0] / 640))
+    _, per_stop = _landing_spread_deg(observations, build)
+    problem.start(build, problem.initial_board_pose(build), problem.landing_prior(per_stop))
+    width_scale = image_size[0] / 640
+    z = problem.fit(np.zeros(problem.n_z), problem.mask(board=True), f_scale=5.0 * width_scale)
+    free = problem.mask(board=True, landing=True)
+    problem.prior_px = PRIOR_PX * width_scale
+    z = problem.fit(z, free, f_scale=None, ftol=1e-4)
+    problem.prior_px = _noise_px(problem, z, width_scale)
+    return problem.rms(problem.fit(z, free, f_scale=max(3 * problem.prior_px, 0.05)))
+
+
+def _noise_px(problem: _Problem, z: np.ndarray, width_scale: float) -> float:
+    """A robust estimate of the corners' noise (pixels) at `z`: 1.4826 median absolute residual."""
+    res = problem.residuals(z)[: problem.prior_rows.start]
+    return max(1.4826 * float(np.median(np.abs(res))), 0.05 * width_scale)

@@ -79,6 +79,20 @@ def camera_of(index: int) -> str:
     return CAMERAS[index // N_PER_EYE]
 
 
+# What `dijit identify` does not fit of the servos (a one-sided static sweep cannot tell them from
+# the horn offsets): the fields `BuildParams.from_seed` draws for them.
+SERVO_FIELDS = (
+    "deadband_deg",
+    "backlash_deg",
+    "repeatability_deg",
+    "preload",
+    "overtravel",
+    "overshoot",
+    "overshoot_cv",
+    "breakaway_deg",
+    "track_sd_deg",
+)
+
 # Load effects drawn as a table per unit (a potentiometer's track error, the overshoot's factor
 # along the travel): the design head has none, since a table drawn for the design geometry would
 # stand for no unit.

@@ -4,18 +4,22 @@
 tolerates what identification could not pin down. A parameter the sweep observed is drawn from a
 normal distribution about its identified value, F times its standard error wide (a draw that
 cannot be assembled is drawn again); the parameters the sweep did not observe stay at the file's
-(design) values, and so does all that `dijit identify` does not fit (servos, neck). Parameters are
-drawn independently (the identification's correlations are not kept). Seeded: the same file, factor
-and seed give the same build.
+(design) values, and so does the neck. The servos, which `dijit identify` does not fit, stay the
+design's, or with `servos=True` (`--servo-spread`) are drawn as `BuildParams.from_seed` draws a
+unit's (deadband, play, repeatability, load effects; the per-unit tables follow each draw's
+geometry), so that the agent does not learn the design servos' landing as the unit's. Parameters
+are drawn independently (the identification's correlations are not kept). Seeded: the same file,
+factor, servo choice and seed give the same build.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
 
-from dijit_gym.identify.parameters import PARAMETERS, from_vector, to_vector
+from dijit_gym.identify.parameters import PARAMETERS, SERVO_FIELDS, from_vector, to_vector
 from dijit_gym.sim.build import BuildParams
 from dijit_gym.sim.build_file import BuildFileError, load_build, read_build_file
 
@@ -50,18 +54,26 @@ def check_spread(factor: float) -> float:
     return factor
 
 
-def build_around(path: str | os.PathLike, factor: float, seed) -> BuildParams:
+def build_around(path: str | os.PathLike, factor: float, seed, servos: bool = False) -> BuildParams:
     """One build drawn around the identified build in `path` (see the module docstring); `seed`
     is anything numpy's default_rng takes (an int, a list of ints)."""
     factor = check_spread(factor)
     build, se = identified_errors(path)
-    if factor == 0 or not se.any():
+    if (factor == 0 or not se.any()) and not servos:
         return build
     rng = np.random.default_rng(seed)
-    centre = to_vector(build)
-    for _ in range(MAX_TRIES):
-        try:
-            return from_vector(build, centre + factor * se * rng.normal(size=se.size), name=f"{build.name}-spread")
-        except ValueError:  # a four-bar that cannot be assembled, a lens outside its range
-            continue
-    raise BuildFileError(f"build file {path}: no build around it can be assembled at spread {factor:g}")
+    if factor > 0 and se.any():
+        centre = to_vector(build)
+        for _ in range(MAX_TRIES):
+            try:
+                drawn = from_vector(build, centre + factor * se * rng.normal(size=se.size), name=f"{build.name}-spread")
+                break
+            except ValueError:  # a four-bar that cannot be assembled, a lens outside its range
+                continue
+        else:
+            raise BuildFileError(f"build file {path}: no build around it can be assembled at spread {factor:g}")
+        build = drawn
+    if servos:
+        unit = BuildParams.from_seed(int(rng.integers(1 << 31)))
+        build = dataclasses.replace(build, name=f"{build.name}-servos", **{f: getattr(unit, f) for f in SERVO_FIELDS})
+    return build
