@@ -157,6 +157,13 @@ def register(subparsers) -> None:
         help="with --build-spread: each env's servos (deadband, play, load effects: what identify does not fit) "
         "drawn as a unit's instead of the design's",
     )
+    p.add_argument(
+        "--no-imu",
+        action="store_true",
+        default=None,
+        help="features agent: without the IMUs' readings (for a twin of one unit: the twin's IMUs read the design "
+        "neck's head pose, not the unit's; docs/your_head.md)",
+    )
     p.add_argument("--config", default=None, metavar="JSON", help="start from this config.json instead of the preset")
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the preset's)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the preset's)")
@@ -217,6 +224,7 @@ def config_from_args(args):
         "build_seeds": (args.build,) if args.build else tuple(args.build_seeds) if args.build_seeds else None,
         "build_spread": args.build_spread,
         "servo_spread": args.servo_spread,
+        "observe": tuple(k for k in config.observe if k != "imu") if args.no_imu else None,
     }
     changes = {k: v for k, v in changes.items() if v is not None}
     for key, value in args.set:
@@ -275,7 +283,7 @@ def run(args) -> int:
     label = "single" if len(config.build_seeds) == 1 else "distribution"
     if args.build:
         label = Path(args.build).stem + (f"_spread{config.build_spread:g}" if config.build_spread else "")
-        label += "_servos" if config.servo_spread else ""
+        label += ("_servos" if config.servo_spread else "") + ("_noimu" if "imu" not in config.observe else "")
     engine = "_rllib" if config.engine == "rllib" else ""
     name = f"{config.agent}_{label}" if config.task == "fixation" else f"{config.task}_{config.agent}_{label}"
     out = args.out or os.path.join("runs", name + engine)

@@ -245,6 +245,10 @@ def test_cli_parses_into_a_config(tmp_path):
     bad = parser.parse_args(["train", "--set", "ppo.no_such_field=1"])
     with pytest.raises(ValueError, match="no_such_field"):
         cli.config_from_args(bad)
+    blind = cli.config_from_args(parser.parse_args(["train", "--no-imu"]))
+    assert blind.observe == ("target_offset", "target_visible", "motors")
+    with pytest.raises(ValueError, match="the pixels agent sees images and motors"):
+        cli.config_from_args(parser.parse_args(["train", "--agent", "pixels", "--no-imu"]))
 
 
 @pytest.mark.parametrize("agent", ["features", "pixels"])
