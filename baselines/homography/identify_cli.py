@@ -12,7 +12,8 @@ import dataclasses
 NOT_FITTED = (
     "servo deadband, play, repeatability and load effects (a one-sided static sweep cannot tell them "
     "from the horn offsets; where each servo lands at each of the sweep's stops is fitted as a nuisance, "
-    "not kept) and the neck (at home throughout the sweep): design values"
+    "not kept) and the neck (at home throughout the sweep): design values; the twin's IMUs therefore read "
+    "the design neck's head pose, so train this unit's agents with --no-imu (docs/your_head.md)"
 )
 
 
