@@ -3,8 +3,9 @@
 For each build: the default sweep (5 deg steps, both cameras) at the given image size, then
 `identify()`. Recorded per build: identification wall time (target, issue 11: both cameras at
 most 60 s) and CPU time (this process's; on a shared machine the wall time counts others' work
-too), per camera the reprojection RMS of the identified build beside the floor (the true build,
-board pose refitted, on the same observations; target: within 1.2x) and the design build's, and
+too), per camera the reprojection RMS of the identified build beside the floor (the true build
+with the board pose and the servos' landing offsets refitted as `identify` fits them, on the same
+observations; target: within 1.2x) and the design build's, and
 the share of observed parameters within one and within three reported standard errors of the
 true ones (target: at least 90 % within their standard errors).
 

@@ -35,7 +35,7 @@ def amplitude_error_figure(records: list[dict], title: str = ""):
             edgecolors="tab:red",
             label="after corrective saccade",
         )
-        _bin_means(ax, cam, amp, primary, np.ones(len(records_kept), dtype=bool))
+        _bin_means(ax, cam, amp, primary)
         for edge in (6, 12):
             ax.axvline(edge, color="0.8", lw=0.8, zorder=0)
         ax.axhline(1.0, color="0.6", lw=0.8, ls="--", zorder=0)
@@ -54,7 +54,7 @@ def amplitude_error_figure(records: list[dict], title: str = ""):
 BIN_MIDDLES_DEG = {"0-6": 3.0, "6-12": 9.0, "12+": 15.5}
 
 
-def _bin_means(ax, cam: str, amp: np.ndarray, primary: np.ndarray, kept: np.ndarray) -> None:
+def _bin_means(ax, cam: str, amp: np.ndarray, primary: np.ndarray) -> None:
     """The mean primary error per amplitude bin, this run's beside the paper's (its Fig. 5 trend)."""
     from dijit_gym.envs.targets import amplitude_bin
     from dijit_gym.evaluation.report import PAPER
@@ -62,7 +62,7 @@ def _bin_means(ax, cam: str, amp: np.ndarray, primary: np.ndarray, kept: np.ndar
     labels = np.array([amplitude_bin(a) for a in amp])
     xs, ours = [], []
     for label, x in BIN_MIDDLES_DEG.items():
-        in_bin = kept & (labels == label)
+        in_bin = labels == label
         if in_bin.any():
             xs.append(x)
             ours.append(float(np.mean(primary[in_bin])))

@@ -182,7 +182,8 @@ class _Problem:
             self.clusters[name] = np.concatenate([labels, labels.max() + 1 + np.arange(self.n_landing)])
         self.prior_rows = slice(n_proj, n_proj + self.n_landing)
         self.n_build = len(PARAMETERS)
-        self.n_z = self.n_build + len(BOARD_SCALE) + self.n_landing
+        self.landing0 = self.n_build + len(BOARD_SCALE)  # z's first landing offset
+        self.n_z = self.landing0 + self.n_landing
         self.scale = np.array([p.scale for p in PARAMETERS])
         self.kind = [p.kind for p in PARAMETERS]
         self.prior_px = 1.0
@@ -207,18 +208,19 @@ class _Problem:
 
     def board(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rot0, origin0 = self.pose0
-        dz = np.asarray(z)[self.n_build : self.n_build + len(BOARD_SCALE)] * BOARD_SCALE
+        dz = np.asarray(z)[self.n_build : self.landing0] * BOARD_SCALE
         return cv2.Rodrigues(dz[:3].reshape(3, 1))[0] @ rot0, origin0 + dz[3:]
 
     def landing_deg(self, z: np.ndarray) -> list[np.ndarray]:
         """Per landing group, the offset (deg) at each of its motor values."""
-        zl, out, at = np.asarray(z)[self.n_build + len(BOARD_SCALE) :], [], 0
+        zl, out, at = np.asarray(z)[self.landing0 :], [], 0
         for (_, _, _, values), sd in zip(self.landing, self.landing_sd):
             out.append(zl[at : at + len(values)] * sd)
             at += len(values)
         return out
 
     def landing_rms_deg(self, z: np.ndarray) -> dict:
+        """camera -> {"pan", "tilt"}: the RMS (deg) of that servo's landing offsets over its stops."""
         out = {cam: {} for cam in CAMERAS}
         for (cam, m, _, _), offsets in zip(self.landing, self.landing_deg(z)):
             out[cam][("pan", "tilt")[PAN_TILT[cam].index(m)]] = round(float(np.sqrt(np.mean(offsets**2))), 4)
@@ -246,7 +248,7 @@ class _Problem:
     def residuals(self, z: np.ndarray) -> np.ndarray:
         build = self.build(z)
         projected = self._project(build, self.poses.poses(build, self.servo(z)), self.board(z))
-        return np.concatenate([projected, self.prior_px * np.asarray(z)[self.n_build + len(BOARD_SCALE) :]])
+        return np.concatenate([projected, self.prior_px * np.asarray(z)[self.landing0 :]])
 
     def rms(self, z: np.ndarray) -> dict[str, float]:
         r = self.residuals(z)
@@ -259,7 +261,7 @@ class _Problem:
         joint angles (chain rule through d residual / d joint angle), and so does a landing offset,
         which moves one motor at the views of one motor value."""
         n, h = self.n_build, self.STEP
-        landing0 = n + len(BOARD_SCALE)
+        landing0 = self.landing0
         per_eye = n // len(CAMERAS)
         build, board = self.build(z), self.board(z)
         servo = self.servo(z)
@@ -313,7 +315,7 @@ class _Problem:
     def _landing_columns(self, jac, col_of, build, servo, joints, d_joint) -> None:
         """Fill the landing offsets' columns of `jac`: d residual / d servo output of the group's
         motor (one perturbation for all its views), split by motor value; and its prior row."""
-        at = self.n_build + len(BOARD_SCALE)
+        at = self.landing0
         for (cam, m, index, values), sd in zip(self.landing, self.landing_sd):
             cols = [at + k for k in range(len(values)) if at + k in col_of]
             if cols:
@@ -327,7 +329,7 @@ class _Problem:
                 for c in cols:
                     column = col_of[c]
                     jac[rows, column] = np.where(value_of_row == c - at, diff, 0.0)
-                    jac[self.prior_rows.start + c - self.n_build - len(BOARD_SCALE), column] = self.prior_px
+                    jac[self.prior_rows.start + c - self.landing0, column] = self.prior_px
             at += len(values)
 
     def initial_board_pose(self, build: BuildParams) -> tuple[np.ndarray, np.ndarray]:
