@@ -1,0 +1,206 @@
+"""Each task's PPO agent beside its baseline: train the task's preset (`dijit train --task T`), score
+the final agent, its checkpoints and the task's baseline on the same seeded episodes, and draw the
+learning curves (docs/task_learning_curves.png).
+
+figures.py's `tasks_ppo` section runs it; alone:
+`MUJOCO_GL=egl python benchmarks/task_agents.py --work DIR [--tasks pursuit,stabilize] [--out FILE]`.
+A finished run folder in DIR whose config is the one asked for is scored again, not retrained.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+TASKS = ("pursuit", "stabilize", "search")
+SEED = 0  # the training seed
+EPISODES = 20  # scored episodes per policy
+EPISODE_SEED = 1  # the scored episodes' seed: not the training env's
+CHECKPOINT_FREQ = 100_000
+CURVE_BINS = 20
+CURVE_PNG = ROOT / "docs" / "task_learning_curves.png"
+
+
+def task_config(task: str):
+    """The task's preset as `dijit train --task T --set seed=0 --set checkpoint_freq=100000` makes it."""
+    import agents
+
+    return dataclasses.replace(agents.preset("features", task=task), seed=SEED, checkpoint_freq=CHECKPOINT_FREQ)
+
+
+def trained_run(config, run_dir: Path) -> dict:
+    """Train `config` into `run_dir`, or reuse a finished run there of the same config; its summary."""
+    import agents
+    from agents.config import read_config_file
+
+    if (run_dir / "config.json").is_file():
+        saved, summary = read_config_file(run_dir / "config.json")
+        if saved == config and summary.get("status") == "done":
+            print(f"{run_dir}: a finished run of this config, scored again", file=sys.stderr)
+            return summary
+    return agents.train(config, run_dir, overwrite=True, progress_bar=False, tensorboard=False)
+
+
+def checkpoint_runs(config, run_dir: Path, dest: Path) -> list[tuple[int, Path]]:
+    """Each of the run's checkpoints as a run folder `dijit evaluate` loads: (timesteps, folder)."""
+    from agents.config import save_config
+
+    out = []
+    for model in (run_dir / "checkpoints").glob("ppo_*_steps.zip"):
+        steps = int(model.stem.split("_")[1])
+        folder = dest / f"ppo_{steps}"
+        folder.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(model, folder / "model.zip")
+        shutil.copyfile(run_dir / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.pkl", folder / "vecnormalize.pkl")
+        save_config(config, folder / "config.json", summary={"status": "done", "timesteps": steps})
+        out.append((steps, folder))
+    return sorted(out)
+
+
+def monitor_curve(run_dir: Path, bins: int = CURVE_BINS) -> dict:
+    """The training episodes' mean reward per step (minus the two eyes' mean error, deg), in `bins`
+    equal spans of training steps: {"timesteps": [...], "reward_per_step": [...]}, from Monitor's CSVs."""
+    episodes = []
+    for path in (run_dir / "monitor").glob("*.monitor.csv"):
+        with path.open() as f:
+            next(f)  # Monitor's JSON header line
+            episodes += [(float(row["t"]), float(row["r"]), int(row["l"])) for row in csv.DictReader(f)]
+    episodes.sort()
+    out = {"timesteps": [], "reward_per_step": []}
+    if not episodes:
+        return out
+    steps = np.cumsum([length for _, _, length in episodes])
+    reward = np.array([r for _, r, _ in episodes])
+    length = np.array([length for _, _, length in episodes])
+    edges = np.linspace(0, steps[-1], bins + 1)
+    which = np.clip(np.searchsorted(edges, steps, side="left") - 1, 0, bins - 1)
+    for b in range(bins):
+        m = which == b
+        if m.any():
+            out["timesteps"].append(int(round((edges[b] + edges[b + 1]) / 2)))
+            out["reward_per_step"].append(round(float(reward[m].sum() / length[m].sum()), 4))
+    return out
+
+
+def score(task: str, policy: str, out_dir: Path) -> dict:
+    """The task's metrics (mean over the episodes) for `policy` on build 0: {metric key: mean}."""
+    from dijit_gym.evaluation.evaluate import evaluate_task
+
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    report, _ = evaluate_task(
+        task, policy, build=0, out_dir=out_dir, episodes=EPISODES, seed=EPISODE_SEED, progress=False
+    )
+    return {key: round(s["mean"], 6) for key, s in report["summary"].items() if s["mean"] is not None}
+
+
+def main_keys(task: str) -> list[str]:
+    """The report keys of the task's main metric: one per eye, or the whole head's."""
+    from dijit_gym.head import CAMERAS
+    from dijit_gym.tasks import get_task
+
+    spec = get_task(task).task
+    metric = next(m for m in spec.metrics if m.name == spec.main_metric)
+    return [f"{cam}_{metric.name}" for cam in CAMERAS] if metric.per_eye else [metric.name]
+
+
+def task_result(task: str, work: Path) -> dict:
+    """Train (or reuse) the task's agent, score it, its checkpoints and the baseline."""
+    from dijit_gym.tasks import get_task
+
+    config = task_config(task)
+    run_dir = work / "run"
+    summary = trained_run(config, run_dir)
+    keys = main_keys(task)
+    curve = []
+    for steps, folder in checkpoint_runs(config, run_dir, work / "checkpoints"):
+        scores = score(task, f"ppo:{folder}", work / f"eval_{steps}")
+        curve.append({"timesteps": steps, **{k: scores[k] for k in keys}})
+    spec = get_task(task).task
+    return {
+        "env_id": get_task(task).env_id,
+        "main_metric": spec.main_metric,
+        "better": next(m.better for m in spec.metrics if m.name == spec.main_metric),
+        "timesteps": summary["timesteps"],
+        "train_wall_s": summary["train_wall_s"],
+        "steps_per_s": summary["steps_per_s"],
+        "ppo": score(task, f"ppo:{run_dir}", work / "eval_ppo"),
+        "baseline": score(task, "baseline", work / "eval_baseline"),
+        "checkpoint_curve": curve,
+        "training_curve": monitor_curve(run_dir),
+        "command": f"dijit train --task {task} --set seed={SEED} --set checkpoint_freq={CHECKPOINT_FREQ}, then "
+        f"dijit evaluate --task {task} --policy ppo:RUN (and --policy baseline) --episodes {EPISODES} "
+        f"--seed {EPISODE_SEED}",
+    }
+
+
+def draw_curves(results: dict, path: Path | None = None) -> Path:
+    """One column per task: the main metric of each checkpoint and of the final agent beside the
+    baseline's (top), and the training episodes' reward per step (bottom)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    tasks = [t for t in TASKS if t in results]
+    fig, axes = plt.subplots(2, len(tasks), figsize=(4.2 * len(tasks), 6.4), squeeze=False, constrained_layout=True)
+    for col, task in enumerate(tasks):
+        r = results[task]
+        top, bottom = axes[0][col], axes[1][col]
+        keys = main_keys(task)
+        for key, color in zip(keys, ("tab:blue", "tab:red"), strict=False):
+            points = [(p["timesteps"], p[key]) for p in r["checkpoint_curve"]] + [(r["timesteps"], r["ppo"][key])]
+            xs, ys = zip(*sorted(set(points)), strict=True)
+            eye = f" {key.split('_')[0]}" if len(keys) > 1 else ""
+            top.plot(xs, ys, "o-", color=color, label=f"PPO{eye}")
+            top.axhline(r["baseline"][key], color=color, ls="--", lw=1, label=f"baseline{eye}")
+        top.set_title(f"{r['env_id']}")
+        top.set_ylabel(r["main_metric"].replace("_", " ") + (" (higher is better)" if r["better"] == "higher" else ""))
+        top.legend(fontsize=7)
+        curve = r["training_curve"]
+        bottom.plot(curve["timesteps"], curve["reward_per_step"], color="0.3")
+        bottom.set_xlabel("training steps")
+        bottom.set_ylabel("training reward per step")
+    fig.suptitle(f"PPO per task, build 0: {EPISODES} scored episodes (seed {EPISODE_SEED}); dashed: the baseline")
+    path = Path(path or CURVE_PNG)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def tasks_ppo(work: Path, tasks=TASKS) -> dict:
+    """figures.py's section: every task's result, and the learning curves drawn."""
+    out = {task: task_result(task, work / task) for task in tasks}
+    draw_curves(out)
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", type=Path, required=True, help="run folders and reports go here")
+    parser.add_argument("--tasks", default=",".join(TASKS), help=f"comma-separated, among {', '.join(TASKS)}")
+    parser.add_argument("--out", type=Path, default=None, help="write the JSON here (default: print it)")
+    args = parser.parse_args(argv)
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+    if not tasks or any(t not in TASKS for t in tasks):
+        print(f"task_agents.py: --tasks takes names among {', '.join(TASKS)}, got {args.tasks!r}", file=sys.stderr)
+        return 2
+    text = json.dumps(tasks_ppo(args.work, tasks), indent=1) + "\n"
+    if args.out is None:
+        print(text)
+    else:
+        args.out.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
