@@ -167,28 +167,36 @@ class TwinCameras(CameraSource):
 
     When the head connects, this source builds the host's own SimHead of the build the device
     reports (refusing an id this host's twin does not reproduce). Before each capture, target
-    location or simulation access it moves that twin to the motor values the device last reported as
-    applied (each STATE's `applied`), and lets the twin's servos settle, so the images follow what
-    the link says the servos were told. The twin's servo imperfections (deadband, backlash,
-    repeatability) are its own draw from the same build, not the device's; the scene (board,
+    location or simulation access it replays on that twin every device tick received since the last
+    one: the motor values the device reported as applied (each STATE's `applied`, the right eye's
+    delay already in them), one tick each, ticks whose STATE was lost holding the last values. So the
+    twin's servos are driven as the device's were, and land where the moves they were given (not
+    only the last) leave them: overshoot and play depend on where a servo came from. The first look,
+    and one after more ticks than the head keeps (`HardwareHead.samples_since`), moves the twin to
+    the latest values and lets it settle instead (`resyncs` counts those). The twin's servo scatter
+    (repeatability) is its own draw from the same build, not the device's; the scene (board,
     target) is the twin's, so calibration and evaluation can show the board and place targets.
     """
+
+    MAX_TICK_GAP = 600  # lost ticks replayed at most (10 s); a longer silence resyncs
 
     def __init__(self, image_size: tuple[int, int] = (640, 432), seed: int = 0, **sim_kwargs):
         super().__init__(image_size)
         self.seed, self.sim_kwargs = int(seed), dict(sim_kwargs)
         self._twin = None
         self._link = None
-        self._posed: tuple[int, ...] | None = None
+        self._replayed: tuple[int, int] | None = None  # (host sample number, device tick) the twin is at
+        self.resyncs = 0
 
     def attach(self, head) -> None:
         build = twin_build(head.build_id)
         if self._twin is not None and self._twin.build_id == head.build_id:
-            self._link = head
+            self._link, self._replayed = head, None
             return
         from dijit_gym.sim import SimHead
 
-        twin = SimHead(build, image_size=self.image_size, seed=self.seed, **self.sim_kwargs)
+        # The device's applied values carry the right eye's delay: the twin's servos take them as they come.
+        twin = SimHead(build, image_size=self.image_size, seed=self.seed, right_eye_delay_s=0.0, **self.sim_kwargs)
         if twin.build_id != head.build_id:
             twin.close()
             raise CameraError(
@@ -196,20 +204,40 @@ class TwinCameras(CameraSource):
                 f"{twin.build_id!r} (another version of the twin): run the emulator from the same dijit-gym"
             )
         self.close()
-        self._twin, self._link, self._posed = twin, head, None
+        self._twin, self._link, self._replayed = twin, head, None
         for cam in CAMERAS:
             twin.set_optics(cam, self._optics[cam])
 
     def _follow(self):
-        """The twin, posed by the device's latest reported motor values."""
+        """The twin, driven through the device ticks received since the last look."""
         if self._twin is None or self._link is None:
             raise CameraError("twin cameras render only once a HardwareHead has connected through them")
-        sample = self._link.latest_sample
-        if sample is not None:
-            applied = tuple(int(v) for v in sample.state.applied)
-            if applied != self._posed:
-                self._twin.move(np.asarray(applied, dtype=np.int64))
-                self._posed = applied
+        if self._replayed is None:
+            latest, samples = self._link.latest_sample, []
+        else:
+            samples = self._link.samples_since(self._replayed[0])
+            latest = samples[-1] if samples else None
+        if latest is None:
+            return self._twin
+        if not samples or samples[0].number != self._replayed[0] + 1:
+            self._twin.move(np.asarray(latest.state.applied, dtype=np.int64))  # settle where the device is
+            self.resyncs += 1
+        else:
+            tick = self._replayed[1]
+            for sample in samples:
+                gap = (sample.state.tick - tick) % 2**32
+                if gap > self.MAX_TICK_GAP:
+                    self._twin.move(np.asarray(latest.state.applied, dtype=np.int64))
+                    self.resyncs += 1
+                    break
+                for _ in range(gap - 1):  # ticks whose STATE never arrived: the last values held
+                    self._twin.tick()
+                applied = np.asarray(sample.state.applied, dtype=np.int64)
+                if not np.array_equal(applied, self._twin.state.motor_command):
+                    self._twin.send_motor_command(applied)
+                self._twin.tick()
+                tick = sample.state.tick
+        self._replayed = (latest.number, latest.state.tick)
         return self._twin
 
     def capture(self) -> dict[str, np.ndarray]:

@@ -12,6 +12,7 @@ build it is. close() relaxes the servos.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import logging
 import threading
@@ -38,6 +39,7 @@ from hw_bridge.transport import SerialTransport, TransportConfig
 log = logging.getLogger("hw_bridge.head")
 U32 = 1 << 32
 PERIOD_US = 1e6 / TICK_HZ
+SAMPLE_HISTORY = 3600  # samples kept for `samples_since` (a minute of device ticks): twin cameras replay them
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,6 +117,7 @@ class HardwareHead(Head):
         self._cond = threading.Condition()
         self._held: tuple[p.State, float] | None = None
         self._latest: Sample | None = None
+        self._history: collections.deque[Sample] = collections.deque(maxlen=SAMPLE_HISTORY)
         self._last_imu: p.Imu | None = None
         self._number = 0
         self._returned = 0
@@ -278,6 +281,15 @@ class HardwareHead(Head):
         with self._cond:
             return self._latest
 
+    def samples_since(self, number: int) -> list[Sample]:
+        """The samples received after sample `number`, oldest first, as far back as the last
+        `SAMPLE_HISTORY` go (the first one's number says whether some were dropped)."""
+        with self._cond:
+            if self._latest is None or self._latest.number <= number:
+                return []
+            skip = max(0, len(self._history) - (self._latest.number - number))
+            return list(self._history)[skip:]
+
     def send_motor_command(self, values) -> np.ndarray:
         """Check, clamp and cap `values` (MotorSafety), send them; returns what was sent. A
         request held back by the step cap continues on the next ticks towards its target."""
@@ -393,6 +405,7 @@ class HardwareHead(Head):
                 self.stalls += 1
         self._number += 1
         self._latest = Sample(self._number, state, imu if imu is not None else self._last_imu, t_rx)
+        self._history.append(self._latest)
         self._cond.notify_all()
 
     def _head_state(self, sample: Sample) -> HeadState:

@@ -130,3 +130,48 @@ def test_twin_cameras_refuse_a_device_that_is_no_simulated_build():
         with pytest.raises(CameraError, match="no simulated build"):
             open_hardware_head(teensy.port, cameras="twin", image_size=SIZE)
         assert not teensy.core.enabled  # refused after the handshake: the servos are relaxed again
+
+
+def test_twin_cameras_replay_the_moves_made_between_captures():
+    """The host's twin replays every device tick's applied values, not only the latest: a move the
+    cameras never saw still leaves its mark (the servos' overshoot and play depend on where they came
+    from), as it does on the emulated head."""
+    from hw_bridge import open_hardware_head
+
+    target = np.array([0.9, 0.03, 0.02])
+    with (
+        VirtualTeensy(SimHead(3, image_size=SIZE, **QUIET)) as teensy,
+        open_hardware_head(teensy.port, cameras="twin", image_size=SIZE, camera_kwargs=QUIET) as head,
+    ):
+        head.locate_target()  # the twin is posed once here: what follows is replayed
+        for values in ([24, -10, 0, 24, -10, 0, 0, 0, 0], [2, -2, 0, 2, -2, 0, 0, 0, 0]):
+            head.move(values)  # no capture in between: only the device's states tell the twin
+        scene = head.emulator_simulation()
+        scene.place_target(scene.eye_midpoint + target)
+        with teensy.lock:
+            teensy.head.scene.place_target(teensy.head.scene.eye_midpoint + target)
+            device_view = teensy.head.locate_target()
+        twin_view = head.locate_target()
+        for cam in ("left", "right"):
+            assert np.linalg.norm(twin_view[cam] - device_view[cam]) < 0.5, cam
+
+
+def test_twin_cameras_resync_when_the_head_kept_too_few_ticks(monkeypatch):
+    """Past what the head keeps (here 5 samples), the twin settles at the latest values instead."""
+    import time
+
+    import hw_bridge.head
+    from hw_bridge import open_hardware_head
+
+    monkeypatch.setattr(hw_bridge.head, "SAMPLE_HISTORY", 5)
+    with (
+        VirtualTeensy(SimHead(3, image_size=SIZE, **QUIET)) as teensy,
+        open_hardware_head(teensy.port, cameras="twin", image_size=SIZE, camera_kwargs=QUIET) as head,
+    ):
+        head.locate_target()
+        assert head.cameras.resyncs == 1  # the first look
+        head.send_motor_command([6, 0, 0, 6, 0, 0, 0, 0, 0])
+        time.sleep(0.5)  # 30 device ticks
+        head.locate_target()
+        assert head.cameras.resyncs == 2
+        assert np.array_equal(head.emulator_simulation().head.state.motor_command, [6, 0, 0, 6, 0, 0, 0, 0, 0])
