@@ -12,6 +12,9 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
 - ablations: what the features agent's lead comes from: the ppo section's run (seed 0) retrained
   with one thing changed (its IMUs' white noise raised a hundredfold, its IMUs hidden), scored on
   build 0 as the ppo section scores it.
+- tasks_ppo: each task's PPO preset (pursuit, stabilize, search; `benchmarks/task_agents.py`)
+  trained on build 0 and scored, with its checkpoints, beside the task's baseline on the same 20
+  seeded episodes; draws docs/task_learning_curves.png.
 - demo: the wall time of `dijit demo` (set-up excluded) and of its parts.
 - hardware_link: the README's hardware example as written: `dijit emulator --build 3` in its own
   process, then `dijit calibrate` and `dijit evaluate --backend hardware --cameras twin` over its pty.
@@ -29,7 +32,8 @@ recorded file against them (and, marked slow, a fresh run). Timings depend on th
 its load: their bands are wide and the file records the machine.
 
 Run: `MUJOCO_GL=egl python benchmarks/figures.py [--only SECTION[,SECTION]] [--out FILE]`
-(default out: benchmarks/results/figures.json; all sections take about 15 minutes on 2 cores).
+(default out: benchmarks/results/figures.json; all sections take 4-5 hours on 2 cores,
+the PPO trainings most of it: tasks_ppo alone about 2 h).
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # the other benchmark scripts, importable by name
 
 from machine_info import machine_info  # noqa: E402
+from task_agents import tasks_ppo  # noqa: E402
 
 from dijit_gym import TWIN_VERSION  # noqa: E402
 
@@ -97,6 +102,9 @@ BANDS = {
     "bench.c.pixels.render_floor_ms_per_image": (0.1, 2.0),
     "bench.python.features.overhead_ratio": (1.1, 3.0),
     "bench.python.pixels.overhead_ratio": (1.0, 3.0),
+    "bench.tasks.pursuit.vs_fixation_frames_median_round": (0.8, 1.6),  # issue 13's target: at least 0.8x
+    "bench.tasks.stabilize.vs_fixation_frames_median_round": (0.8, 1.6),
+    "bench.tasks.search.vs_fixation_frames_median_round": (1.5, 10.0),  # simulated ticks per step
     "calibration_bench.calibration_s": (2.0, 25.0),
     "calibration_bench.ratio_to_floor": (0.7, 1.6),
     "calibration_bench.saccade_ms_median": (0.005, 1.0),
@@ -114,11 +122,22 @@ BANDS = {
     "ablations.*_off.homography.*.primary_mean_deg": (0.3, 1.6),
     "ablations.*.*.corrective_mean_deg": (0.25, 1.4),
     "ablations.*.train_wall_s": (60, 1800),
+    # Each task's preset trained once on build 0 (seed 0), 20 scored episodes: PPO's bands are wide (one
+    # training seed); the baselines' are deterministic on a machine. Recorded: pursuit 1.51 / 1.87 against
+    # 1.86 / 2.71 deg; stabilize 0.85 / 1.12 against 0.74 / 0.98 deg; search 5 % against 100 %.
+    "tasks_ppo.pursuit.ppo.*_rms_error_deg": (1.0, 2.5),
+    "tasks_ppo.pursuit.baseline.*_rms_error_deg": (1.6, 3.0),
+    "tasks_ppo.stabilize.ppo.*_rms_error_deg": (0.5, 1.6),
+    "tasks_ppo.stabilize.baseline.*_rms_error_deg": (0.55, 1.2),
+    "tasks_ppo.search.ppo.success": (0.0, 0.6),
+    "tasks_ppo.search.baseline.success": (0.85, 1.0),
+    "tasks_ppo.*.train_wall_s": (300, 10800),
     "demo.total_s": (60, 2400),  # loaded machines: 25 min at a load average of 10
     "hardware_link.calibrate_s": (5, 300),
     "hardware_link.evaluate_s": (20, 900),
-    # build 3 over the link: on twin version 2 1.73 / 1.32 deg, in simulation 1.44 / 1.51 (README)
+    # build 3 over the link (the twin cameras replay every tick): 1.29 / 1.50 deg, in simulation 1.44 / 1.51 (README)
     "hardware_link.homography.*.primary_mean_deg": (1.0, 2.0),
+    "hardware_link.simulation.*.primary_mean_deg": (1.0, 2.0),
     "line_noise.after.host_to_device.link_timeouts": (0, 0),
     "line_noise.after.*.tick_latency_ms.p50": (10, 30),
     "line_noise.before.host_to_device.link_timeouts": (2, 40),
@@ -216,6 +235,21 @@ def bench(work: Path, seconds: float = 4.0) -> dict:
         }
         out[loop]["pass"] = result["pass"]
         out[loop]["floor_renderer"] = result["pixels"].get("floor_renderer")
+        if loop == "c":  # each task env beside the frame-level fixation env, alternating rounds
+            out["tasks"] = {
+                name: {
+                    "env_id": t["env_id"],
+                    "unit": t["unit"],
+                    "per_s": round(t[f"env_{t['unit']}_per_s"], 1),
+                    **(
+                        {"vs_fixation_frames_median_round": round(t["vs_fixation_frames_median_round"], 3)}
+                        if name != "fixation_frames"
+                        else {}
+                    ),
+                }
+                for name, t in result["tasks"].items()
+                if isinstance(t, dict)
+            }
     out["targets"] = result["targets"]
     out["command"] = f"dijit bench --seconds {seconds:g}  (DIJIT_TICK_LOOP=python for the numpy tick loop)"
     return out
@@ -432,12 +466,23 @@ def hardware_link(work: Path) -> dict:
     finally:
         emulator.terminate()
         emulator.wait(timeout=30)
+    # The same two steps on build 3 in simulation, without the link: what the link should give.
+    sim = ["--build-seed", "3", "--no-progress"]
+    for args in (
+        ["calibrate", *sim, "--out", str(work / "cal_sim.json")],
+        ["evaluate", *sim, "--calibration", str(work / "cal_sim.json"), "--out", str(work / "eval_sim")],
+    ):
+        run = subprocess.run([*dijit, *args], capture_output=True, text=True, cwd=ROOT, env=env)
+        if run.returncode != 0:
+            raise RuntimeError(f"dijit {args[0]} in simulation failed: {run.stderr.strip().splitlines()[-1:]}")
     report = json.loads((work / "eval" / "report.json").read_text())
     return {
         **times,
         "homography": _eye_figures(report),
+        "simulation": _eye_figures(json.loads((work / "eval_sim" / "report.json").read_text())),
         "build_id": report["build_id"],
-        "command": "the README's hardware example (dijit emulator --build 3; calibrate, evaluate --cameras twin)",
+        "command": "the README's hardware example (dijit emulator --build 3; calibrate, evaluate --cameras twin), "
+        "then the same on build 3 in simulation (dijit calibrate / evaluate --build-seed 3)",
     }
 
 
@@ -473,6 +518,7 @@ SECTIONS = {
     "training_bench": training_bench,
     "ppo": ppo,
     "ablations": ablations,
+    "tasks_ppo": tasks_ppo,
     "demo": demo,
     "hardware_link": hardware_link,
     "line_noise": line_noise,
@@ -677,6 +723,57 @@ def ablation_table(f: dict, ppo_f: dict, controller: dict) -> str:
     return "\n".join(rows)
 
 
+# Per task: the metrics its table shows, (report key without the eye, label, unit).
+TASK_TABLE_METRICS = {
+    "pursuit": (("rms_error_deg", "RMS error", "deg"), ("within_1deg", "within 1 deg", "%"), ("gain", "gain", "")),
+    "stabilize": (
+        ("rms_error_deg", "RMS error", "deg"),
+        ("within_1deg", "within 1 deg", "%"),
+        ("rms_slip_deg_s", "RMS slip", "deg/s"),
+    ),
+    "search": (
+        ("success", "success", "%"),
+        ("time_to_fixate_s", "time to fixate", "s"),
+        ("neck_travel_deg", "neck travel", "deg"),
+    ),
+}
+
+
+def _task_cell(scores: dict, key: str, unit: str) -> str:
+    def fmt(v):
+        if v is None:
+            return "n/a"
+        return f"{100 * v:.0f}" if unit == "%" else f"{v:.0f}" if abs(v) >= 10 else f"{v:.2f}"
+
+    if key in scores or f"left_{key}" not in scores:
+        text = fmt(scores.get(key))
+    else:
+        text = " / ".join(fmt(scores.get(f"{cam}_{key}")) for cam in EYES)
+    return f"{text} {unit}".rstrip() if text != "n/a" else text
+
+
+def task_bench_text(tasks: dict) -> str:
+    ref, pursuit, stabilize, search = (tasks[k] for k in ("fixation_frames", "pursuit", "stabilize", "search"))
+    return (
+        f"`{pursuit['env_id']}` {pursuit['per_s']:.0f} steps/s and `{stabilize['env_id']}` {stabilize['per_s']:.0f}\n"
+        f"beside the fixation env's {ref['per_s']:.0f}: {pursuit['vs_fixation_frames_median_round']:.2f}x and "
+        f"{stabilize['vs_fixation_frames_median_round']:.2f}x on the median round; `{search['env_id']}`\n"
+        f"{search['per_s']:.0f} ticks/s, {search['vs_fixation_frames_median_round']:.1f}x"
+    )
+
+
+def task_agents_table(f: dict) -> str:
+    """Each task's PPO agent beside its baseline on the same episodes (left / right where per eye)."""
+    rows = ["| task | policy | scores (left / right where per eye) |", "|---|---|---|"]
+    for task, metrics in TASK_TABLE_METRICS.items():
+        r = f[task]
+        ppo = f"PPO, {round(r['timesteps'], -4) / 1000:.0f}k steps ({r['train_wall_s'] / 60:.0f} min)"
+        for policy, scores in ((ppo, r["ppo"]), (r["baseline_policy"], r["baseline"])):
+            cells = "; ".join(f"{label} {_task_cell(scores, key, unit)}" for key, label, unit in metrics)
+            rows.append(f"| {r['env_id']} | {policy} | {cells} |")
+    return "\n".join(rows)
+
+
 def bench_table(f: dict) -> str:
     t = f["targets"]
     goals = {
@@ -701,7 +798,8 @@ def hardware_link_text(f: dict) -> str:
     return (
         f"the calibration took {f['calibrate_s']:.0f} s over the link, the evaluation "
         f"{f['evaluate_s'] / 60:.1f} min;\nhomography on build 3 over the link: "
-        f"{_pair(f['homography'], 'primary_mean_deg')} deg mean primary error, left / right"
+        f"{_pair(f['homography'], 'primary_mean_deg')} deg mean primary error, left / right; the same steps in\n"
+        f"simulation: {_pair(f['simulation'], 'primary_mean_deg')} deg"
     )
 
 
@@ -764,6 +862,8 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     readme["hardware link"] = hardware_link_text(figures["hardware_link"])
     agents_md = {"ppo seeds": seeds, "training bench": "\n".join(rows)}
     agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, controller_of(figures, "ablations"))
+    readme["task agents table"] = task_agents_table(figures["tasks_ppo"])
+    readme["task bench"] = task_bench_text(bench["tasks"])
     hardware_md = {"line noise table": line_noise_table(figures["line_noise"])}
     return (
         {name: ("README.md", text) for name, text in readme.items()}

@@ -134,6 +134,7 @@ def task_result(task: str, work: Path) -> dict:
         "steps_per_s": summary["steps_per_s"],
         "ppo": score(task, f"ppo:{run_dir}", work / "eval_ppo"),
         "baseline": score(task, "baseline", work / "eval_baseline"),
+        "baseline_policy": spec.baseline_policy,
         "checkpoint_curve": curve,
         "training_curve": monitor_curve(run_dir),
         "command": f"dijit train --task {task} --set seed={SEED} --set checkpoint_freq={CHECKPOINT_FREQ}, then "

@@ -72,7 +72,11 @@ def test_unknown_sections_are_refused():
 
 @pytest.mark.slow
 @pytest.mark.timeout(1800)
-@pytest.mark.parametrize("section", list(figures.SECTIONS))
+@pytest.mark.parametrize(
+    "section",
+    # tasks_ppo trains three agents of 0.3-1M steps: about 2 h on 2 cores
+    [pytest.param(s, marks=pytest.mark.timeout(10800)) if s == "tasks_ppo" else s for s in figures.SECTIONS],
+)
 def test_a_fresh_run_of_each_section_lies_in_its_bands(section, tmp_path):
     out = tmp_path / "figures.json"
     run = subprocess.run(

@@ -157,7 +157,7 @@ def test_the_docstring_tables_match_the_task():
     flat = " ".join(doc.split())
     assert f"{EPISODE_TICKS} ticks ({EPISODE_TICKS / TICK_HZ:g} s)" in flat
     assert f"Box(-1, 1, ({len(StabilizeTask.motors)},), float32)" in doc
-    assert f"`SLIP_WEIGHT` = {stabilize.SLIP_WEIGHT:g} deg per deg/s" in flat
+    assert f"`slip_weight` being {stabilize.SLIP_WEIGHT:g} deg per deg/s by default (`SLIP_WEIGHT`" in flat
     assert f"first {perturbations.ONSET_S:g} s" in flat
     for key, (lo, hi) in stabilize.LIMITS.items():
         assert f"within {'(' if key == 'frequency_hz' else '['}{lo:g}, {hi:g}]" in args[key] or key in flat
@@ -258,3 +258,28 @@ def test_the_baseline_is_registered_and_refuses_other_tasks(env, pursuit_calibra
             make_policy("homography-stabilize", other, calibration_path=path, progress=False)
     finally:
         other.close()
+
+
+def test_the_slip_weight_sets_the_rewards_slip_charge():
+    import gymnasium as gym
+
+    rewards = {}
+    for weight in (0.0, 0.02):
+        env = gym.make("Dijit/Stabilize-v2", build_seed=0, slip_weight=weight)
+        try:
+            env.reset(seed=3)
+            total, slips = 0.0, []
+            for _ in range(90):  # the neck starts at 0.5 s (30 ticks)
+                _, reward, _, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+                terms = info["reward_terms"]
+                assert reward == pytest.approx(sum(terms.values()))
+                slips.append(sum(info[f"{cam}_slip_deg_s"] for cam in ("left", "right")) / 2)
+                assert terms["left_slip"] + terms["right_slip"] == pytest.approx(-weight * slips[-1])
+                total += reward
+            assert max(slips) > 1.0  # the eyes held still slip as the neck turns
+            rewards[weight] = total
+        finally:
+            env.close()
+    assert rewards[0.0] > rewards[0.02]  # the same tick, charged its slip or not
+    with pytest.raises(ValueError, match="slip_weight"):
+        gym.make("Dijit/Stabilize-v2", build_seed=0, slip_weight=-1.0)

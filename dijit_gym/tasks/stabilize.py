@@ -21,9 +21,9 @@ action, they get the perturbation's command.
 command just sent) and `imu` are current.
 
 ## Rewards
-`reward = -(left_error_deg + right_error_deg) / 2 - SLIP_WEIGHT * (left_slip_deg_s + right_slip_deg_s) / 2`
-each tick, with `SLIP_WEIGHT` = 0.02 deg per deg/s (estimate: 50 deg/s of slip costs as much as
-1 deg of error). An eye's error is the paper's angle of the target's true image position from
+`reward = -(left_error_deg + right_error_deg) / 2 - slip_weight * (left_slip_deg_s + right_slip_deg_s) / 2`
+each tick, `slip_weight` being 0.02 deg per deg/s by default (`SLIP_WEIGHT`; estimate: 50 deg/s of
+slip costs as much as 1 deg of error). An eye's error is the paper's angle of the target's true image position from
 the image centre; its slip is the retinal slip: how fast the target's direction turns in the
 camera's frame over the tick. `info["reward_terms"]`: `left_error`, `right_error`, `left_slip`,
 `right_slip`, summing to the reward.
@@ -56,6 +56,7 @@ raises RuntimeError. `info` holds, per eye, `{cam}_error_deg`, `{cam}_slip_deg_s
 | `yaw_amplitude_deg` | (3.0, 10.0) | neck pan amplitudes drawn from, servo deg, within [0, 30] |
 | `pitch_amplitude_deg` | (1.0, 5.0) | neck side-servo amplitudes drawn from, servo deg, within [0, 15] |
 | `visual_latency_s` | 0.05 | how late detections and images arrive, in [0, 0.5] s, rounded to 60 Hz ticks (`Dijit/Pursuit-v2`'s docstring gives the default's source) |
+| `slip_weight` | 0.02 | the reward's charge per deg/s of slip, deg (`SLIP_WEIGHT`), in [0, 1]: 0 charges the error alone |
 
 Of `DijitEnv`'s task-level kwargs the task takes `lost_target_error_deg` (the error charged
 while the target is outside a camera's image); the others given a value other than their default
@@ -119,9 +120,16 @@ class StabilizeTask(Task):
     baseline_policy = "homography-stabilize"
 
     def __init__(
-        self, *, ranges: PerturbationRanges, depth_m, visual_latency_s: float, lost_target_error_deg: float = 25.0
+        self,
+        *,
+        ranges: PerturbationRanges,
+        depth_m,
+        visual_latency_s: float,
+        lost_target_error_deg: float = 25.0,
+        slip_weight: float = SLIP_WEIGHT,
     ):
         self.ranges = ranges
+        self.slip_weight = slip_weight
         self.depth_m = depth_m
         self.vision = DelayedVision(visual_latency_s)
         self.latency_ticks = self.vision.ticks
@@ -138,6 +146,7 @@ class StabilizeTask(Task):
         yaw_amplitude_deg,
         pitch_amplitude_deg,
         visual_latency_s: float,
+        slip_weight: float = SLIP_WEIGHT,
     ) -> StabilizeTask:
         if settings.control != "frame":
             raise ValueError(f"task 'stabilize' runs at 60 Hz: control must be 'frame', got {settings.control!r}")
@@ -153,6 +162,7 @@ class StabilizeTask(Task):
             depth_m=settings.targets.depth_m,
             visual_latency_s=check_latency(visual_latency_s),
             lost_target_error_deg=settings.lost_target_error_deg,
+            slip_weight=check_real("slip_weight", slip_weight, 0.0, 1.0),
         )
 
     # ---- Task hooks -----------------------------------------------------------------------
@@ -199,7 +209,7 @@ class StabilizeTask(Task):
         terms = {}
         for cam in CAMERAS:
             terms[f"{cam}_error"] = -info[f"{cam}_error_deg"] / 2
-            terms[f"{cam}_slip"] = -SLIP_WEIGHT * info[f"{cam}_slip_deg_s"] / 2
+            terms[f"{cam}_slip"] = -self.slip_weight * info[f"{cam}_slip_deg_s"] / 2
         info["reward_terms"] = terms
         info["neck_command"] = self.perturbation.command(step + 1).tolist()
         return float(sum(terms.values())), False, info
@@ -263,5 +273,6 @@ SPEC = TaskSpec(
         "yaw_amplitude_deg": (3.0, 10.0),
         "pitch_amplitude_deg": (1.0, 5.0),
         "visual_latency_s": DEFAULT_LATENCY_S,
+        "slip_weight": SLIP_WEIGHT,
     },
 )
