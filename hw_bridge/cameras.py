@@ -3,8 +3,8 @@
 The real head's cameras are USB3 devices on the host, not behind the Teensy, so `HardwareHead`
 takes its images from one of these. `SimulatedCameras` renders from the SimHead behind an
 in-process virtual Teensy (the same physical state the serial link reports). `TwinCameras`
-renders from the host's own copy of the simulated build the device reports, posed by the motor
-values the device reports over the link: the cameras of `dijit emulator` in another process,
+renders from the host's own copy of the simulated build the device reports, driven through the
+motor values the device reports over the link, tick by tick: the cameras of `dijit emulator` in another process,
 whose images never cross the link (as a real head's never do). Optical settings
 (focus, exposure, gain, white balance) map to each source's own controls; what a source cannot
 set in hardware it says so (white balance is applied to the pixels on OpenCV sources).
@@ -182,6 +182,11 @@ class TwinCameras(CameraSource):
 
     def __init__(self, image_size: tuple[int, int] = (640, 432), seed: int = 0, **sim_kwargs):
         super().__init__(image_size)
+        if "right_eye_delay_s" in sim_kwargs:
+            raise ValueError(
+                "twin cameras take no right_eye_delay_s: the device's applied values already carry the right "
+                "eye's delay (set it on the emulated head)"
+            )
         self.seed, self.sim_kwargs = int(seed), dict(sim_kwargs)
         self._twin = None
         self._link = None

@@ -98,6 +98,17 @@ def test_hardware_backend_with_real_cameras_fails_cleanly_without_them(cameras, 
         )
 
 
+def _target_in_both(head, teensy, offset):
+    """The target placed at `offset` from the eyes in the host's twin and in the device's own head,
+    then located in each: (twin view, device view)."""
+    scene = head.emulator_simulation()
+    scene.place_target(scene.eye_midpoint + offset)
+    with teensy.lock:
+        teensy.head.scene.place_target(teensy.head.scene.eye_midpoint + offset)
+        device_view = teensy.head.locate_target()
+    return head.locate_target(), device_view
+
+
 def test_twin_cameras_follow_the_motors_the_device_reports():
     """Twin cameras (the host's own copy of the build the device reports) see the target where the
     emulated head's own cameras see it, after a move made over the link."""
@@ -111,12 +122,7 @@ def test_twin_cameras_follow_the_motors_the_device_reports():
         assert head.simulation() is None and head.emulator_simulation().head is not teensy.head  # the host's twin
         for values in ([8, -4, 0, 8, -4, 0, 0, 0, 0], [-6, 5, 0, -6, 5, 0, 0, 0, 0]):
             head.move(values)
-            scene = head.emulator_simulation()
-            scene.place_target(scene.eye_midpoint + target)
-            with teensy.lock:
-                teensy.head.scene.place_target(teensy.head.scene.eye_midpoint + target)
-                device_view = teensy.head.locate_target()
-            twin_view = head.locate_target()
+            twin_view, device_view = _target_in_both(head, teensy, target)
             assert np.array_equal(head.emulator_simulation().head.state.motor_command, values)
             for cam in ("left", "right"):
                 # a 14 deg move shifts the target by about 50 px; the twin differs by its own servo scatter only
@@ -146,12 +152,7 @@ def test_twin_cameras_replay_the_moves_made_between_captures():
         head.locate_target()  # the twin is posed once here: what follows is replayed
         for values in ([24, -10, 0, 24, -10, 0, 0, 0, 0], [2, -2, 0, 2, -2, 0, 0, 0, 0]):
             head.move(values)  # no capture in between: only the device's states tell the twin
-        scene = head.emulator_simulation()
-        scene.place_target(scene.eye_midpoint + target)
-        with teensy.lock:
-            teensy.head.scene.place_target(teensy.head.scene.eye_midpoint + target)
-            device_view = teensy.head.locate_target()
-        twin_view = head.locate_target()
+        twin_view, device_view = _target_in_both(head, teensy, target)
         for cam in ("left", "right"):
             assert np.linalg.norm(twin_view[cam] - device_view[cam]) < 0.5, cam
 
@@ -175,3 +176,10 @@ def test_twin_cameras_resync_when_the_head_kept_too_few_ticks(monkeypatch):
         head.locate_target()
         assert head.cameras.resyncs == 2
         assert np.array_equal(head.emulator_simulation().head.state.motor_command, [6, 0, 0, 6, 0, 0, 0, 0, 0])
+
+
+def test_twin_cameras_take_no_right_eye_delay_of_their_own():
+    from hw_bridge.cameras import TwinCameras
+
+    with pytest.raises(ValueError, match="already carry the right eye's delay"):
+        TwinCameras(SIZE, right_eye_delay_s=0.05)

@@ -70,6 +70,7 @@ DS3218-class figures, 0.16 s/60 deg: estimate), side servos 286 deg/s (Hitec HS-
 
 ## Version history
 - v2: twin version 2 (the servo landing model: `Dijit/Fixation-v2`'s history); the task unchanged.
+  Later the `slip_weight` kwarg (its default the reward as before).
 - v1: initial release, on twin version 1 (the id carries the twin version, as every `Dijit/*` id).
 """
 
