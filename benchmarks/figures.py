@@ -725,7 +725,12 @@ def ablation_table(f: dict, ppo_f: dict, controller: dict) -> str:
 
 # Per task: the metrics its table shows, (report key without the eye, label, unit).
 TASK_TABLE_METRICS = {
-    "pursuit": (("rms_error_deg", "RMS error", "deg"), ("within_1deg", "within 1 deg", "%"), ("gain", "gain", "")),
+    "pursuit": (
+        ("rms_error_deg", "RMS error", "deg"),
+        ("within_1deg", "within 1 deg", "%"),
+        ("gain", "gain", ""),
+        ("catch_up_saccades", "catch-up saccades", ""),
+    ),
     "stabilize": (
         ("rms_error_deg", "RMS error", "deg"),
         ("within_1deg", "within 1 deg", "%"),
@@ -740,16 +745,16 @@ TASK_TABLE_METRICS = {
 
 
 def _task_cell(scores: dict, key: str, unit: str) -> str:
-    def fmt(v):
-        if v is None:
-            return "n/a"
-        return f"{100 * v:.0f}" if unit == "%" else f"{v:.0f}" if abs(v) >= 10 else f"{v:.2f}"
-
-    if key in scores or f"left_{key}" not in scores:
-        text = fmt(scores.get(key))
-    else:
-        text = " / ".join(fmt(scores.get(f"{cam}_{key}")) for cam in EYES)
-    return f"{text} {unit}".rstrip() if text != "n/a" else text
+    """One metric's mean, or both eyes' (`left_KEY`, `right_KEY`) to the same precision; n/a where
+    no episode had it (a time to fixate without a success)."""
+    keys = [key] if key in scores or f"left_{key}" not in scores else [f"{cam}_{key}" for cam in EYES]
+    values = [scores.get(k) for k in keys]
+    if any(v is None for v in values):
+        return "n/a"
+    if unit == "%":
+        return " / ".join(f"{100 * v:.0f}" for v in values) + " %"
+    digits = 0 if max(abs(v) for v in values) >= 10 else 2
+    return (" / ".join(f"{v:.{digits}f}" for v in values) + f" {unit}").rstrip()
 
 
 def task_bench_text(tasks: dict) -> str:
