@@ -63,3 +63,9 @@ def test_a_tiny_run_is_scored_with_its_checkpoints_and_reused(tmp_path, monkeypa
     assert model.stat().st_mtime_ns == before  # the finished run is reused, not retrained
     assert json.dumps(again["ppo"]) == json.dumps(result["ppo"])
     assert (tmp_path / "curves.png").stat().st_size > 1000
+
+
+def test_unknown_tasks_are_refused_before_any_work(tmp_path, capsys):
+    assert task_agents.main(["--work", str(tmp_path / "w"), "--tasks", "pursuit,chase"]) == 2
+    assert "--tasks takes names among pursuit, stabilize, search" in capsys.readouterr().err
+    assert not (tmp_path / "w").exists()
