@@ -116,6 +116,7 @@ def task_result(task: str, work: Path) -> dict:
     """Train (or reuse) the task's agent, score it, its checkpoints and the baseline."""
     from dijit_gym.tasks import get_task
 
+    spec = get_task(task)
     config = task_config(task)
     run_dir = work / "run"
     summary = trained_run(config, run_dir)
@@ -124,17 +125,16 @@ def task_result(task: str, work: Path) -> dict:
     for steps, folder in checkpoint_runs(config, run_dir, work / "checkpoints"):
         scores = score(task, f"ppo:{folder}", work / f"eval_{steps}")
         curve.append({"timesteps": steps, **{k: scores[k] for k in keys}})
-    spec = get_task(task).task
     return {
-        "env_id": get_task(task).env_id,
-        "main_metric": spec.main_metric,
-        "better": next(m.better for m in spec.metrics if m.name == spec.main_metric),
+        "env_id": spec.env_id,
+        "main_metric": spec.task.main_metric,
+        "better": next(m.better for m in spec.task.metrics if m.name == spec.task.main_metric),
         "timesteps": summary["timesteps"],
         "train_wall_s": summary["train_wall_s"],
         "steps_per_s": summary["steps_per_s"],
         "ppo": score(task, f"ppo:{run_dir}", work / "eval_ppo"),
         "baseline": score(task, "baseline", work / "eval_baseline"),
-        "baseline_policy": spec.baseline_policy,
+        "baseline_policy": spec.task.baseline_policy,
         "checkpoint_curve": curve,
         "training_curve": monitor_curve(run_dir),
         "command": f"dijit train --task {task} --set seed={SEED} --set checkpoint_freq={CHECKPOINT_FREQ}, then "
@@ -146,11 +146,9 @@ def task_result(task: str, work: Path) -> dict:
 def draw_curves(results: dict, path: Path | None = None) -> Path:
     """One column per task: the main metric of each checkpoint and of the final agent beside the
     baseline's (top), and the training episodes' reward per step (bottom)."""
-    import matplotlib
+    from dijit_gym.evaluation.comparison_plots import pyplot, save_figure
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     tasks = [t for t in TASKS if t in results]
     fig, axes = plt.subplots(2, len(tasks), figsize=(4.2 * len(tasks), 6.4), squeeze=False, constrained_layout=True)
     for col, task in enumerate(tasks):
@@ -171,11 +169,7 @@ def draw_curves(results: dict, path: Path | None = None) -> Path:
         bottom.set_xlabel("training steps")
         bottom.set_ylabel("training reward per step")
     fig.suptitle(f"PPO per task, build 0: {EPISODES} scored episodes (seed {EPISODE_SEED}); dashed: the baseline")
-    path = Path(path or CURVE_PNG)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path or CURVE_PNG)
 
 
 def tasks_ppo(work: Path, tasks=TASKS) -> dict:

@@ -228,7 +228,7 @@ class TwinCameras(CameraSource):
             self._twin.move(np.asarray(latest.state.applied, dtype=np.int64))  # settle where the device is
             self.resyncs += 1
         else:
-            tick = self._replayed[1]
+            tick, command = self._replayed[1], tuple(int(v) for v in self._twin.state.motor_command)
             for sample in samples:
                 gap = (sample.state.tick - tick) % 2**32
                 if gap > self.MAX_TICK_GAP:
@@ -237,9 +237,9 @@ class TwinCameras(CameraSource):
                     break
                 for _ in range(gap - 1):  # ticks whose STATE never arrived: the last values held
                     self._twin.tick()
-                applied = np.asarray(sample.state.applied, dtype=np.int64)
-                if not np.array_equal(applied, self._twin.state.motor_command):
-                    self._twin.send_motor_command(applied)
+                if sample.state.applied != command:  # a new command: the twin's servos take it now
+                    self._twin.send_motor_command(np.asarray(sample.state.applied, dtype=np.int64))
+                    command = sample.state.applied
                 self._twin.tick()
                 tick = sample.state.tick
         self._replayed = (latest.number, latest.state.tick)

@@ -15,7 +15,8 @@ from dijit_gym.envs.targets import BIN_LABELS
 from dijit_gym.head import CAMERAS
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (no display)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -26,7 +27,7 @@ def _pyplot():
 
 def save_bin_chart(reports: dict[str, dict], path: str | os.PathLike, stage: str = "primary") -> Path:
     """Grouped bars: mean error per amplitude bin for each policy, one panel per camera."""
-    plt = _pyplot()
+    plt = pyplot()
     names = list(reports)
     fig, axes = plt.subplots(1, len(CAMERAS), figsize=(11, 3.8), sharey=True, constrained_layout=True)
     width = 0.8 / max(1, len(names))
@@ -43,14 +44,14 @@ def save_bin_chart(reports: dict[str, dict], path: str | os.PathLike, stage: str
     axes[0].set_ylabel("mean error (deg)")
     axes[0].set_yscale("log")
     axes[-1].legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def save_learning_curves(
     curves: dict[str, list[dict]], path: str | os.PathLike, baselines: dict[str, float] | None = None
 ) -> Path:
     """Primary-saccade error (mean of both eyes) against training steps, with baseline levels."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 3.8), constrained_layout=True)
     for name, curve in curves.items():
         steps = [p["timesteps"] for p in curve]
@@ -63,14 +64,15 @@ def save_learning_curves(
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path) -> Path:
+def save_figure(fig, path) -> Path:
+    """Write `fig` to `path` whole (a temporary file renamed over it) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.png")
     fig.savefig(tmp, dpi=110)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     os.replace(tmp, path)
     return path
