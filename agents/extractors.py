@@ -56,7 +56,7 @@ class EyesExtractor(BaseFeaturesExtractor):
         self.head = nn.Sequential(nn.Linear(n_in, features_dim), nn.ReLU())
 
     def forward(self, observations: dict) -> th.Tensor:
-        eyes = th.cat([observations[k] for k in EYE_KEYS], dim=0)  # one pass for both eyes
-        points = self.keypoints(self.cnn(eyes))
-        n = observations["motors"].shape[0]
-        return self.head(th.cat([points[:n], points[n:], observations["motors"]], dim=1))
+        # One pass per eye: on the CPU, training on both eyes stacked into one batch cost 1.7-1.9x
+        # as much per minibatch (measured at batch 256, one thread; the same outputs).
+        points = [self.keypoints(self.cnn(observations[k])) for k in EYE_KEYS]
+        return self.head(th.cat([*points, observations["motors"]], dim=1))
