@@ -46,7 +46,7 @@ def preset(agent: str = "features", *, builds: str = "single", task: str = "fixa
         return AgentConfig(
             agent="pixels",
             total_timesteps=100_000,
-            n_envs=8,
+            n_envs=max(8, len(build_seeds)),  # one env per build: over the distribution, each of its heads
             build_seeds=build_seeds,
             ppo=ppo,
             eval_freq=20_000,

@@ -10,14 +10,15 @@ A finished run folder in DIR whose config is the one asked for is scored again, 
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import json
 import shutil
 import sys
 from pathlib import Path
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the other benchmark scripts, importable by name
+
+from agent_runs import checkpoint_runs, monitor_curve, trained_run  # noqa: E402  (benchmarks/agent_runs.py)
 
 ROOT = Path(__file__).resolve().parent.parent
 TASKS = ("pursuit", "stabilize", "search")
@@ -25,7 +26,6 @@ SEED = 0  # the training seed
 EPISODES = 20  # scored episodes per policy
 EPISODE_SEED = 1  # the scored episodes' seed: not the training env's
 CHECKPOINT_FREQ = 100_000
-CURVE_BINS = 20
 CURVE_PNG = ROOT / "docs" / "task_learning_curves.png"
 
 
@@ -34,60 +34,6 @@ def task_config(task: str):
     import agents
 
     return dataclasses.replace(agents.preset("features", task=task), seed=SEED, checkpoint_freq=CHECKPOINT_FREQ)
-
-
-def trained_run(config, run_dir: Path) -> dict:
-    """Train `config` into `run_dir`, or reuse a finished run there of the same config; its summary."""
-    import agents
-    from agents.config import read_config_file
-
-    if (run_dir / "config.json").is_file():
-        saved, summary = read_config_file(run_dir / "config.json")
-        if saved == config and summary.get("status") == "done":
-            print(f"{run_dir}: a finished run of this config, scored again", file=sys.stderr)
-            return summary
-    return agents.train(config, run_dir, overwrite=True, progress_bar=False, tensorboard=False)
-
-
-def checkpoint_runs(config, run_dir: Path, dest: Path) -> list[tuple[int, Path]]:
-    """Each of the run's checkpoints as a run folder `dijit evaluate` loads: (timesteps, folder)."""
-    from agents.config import save_config
-
-    out = []
-    for model in (run_dir / "checkpoints").glob("ppo_*_steps.zip"):
-        steps = int(model.stem.split("_")[1])
-        folder = dest / f"ppo_{steps}"
-        folder.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(model, folder / "model.zip")
-        shutil.copyfile(run_dir / "checkpoints" / f"ppo_vecnormalize_{steps}_steps.pkl", folder / "vecnormalize.pkl")
-        save_config(config, folder / "config.json", summary={"status": "done", "timesteps": steps})
-        out.append((steps, folder))
-    return sorted(out)
-
-
-def monitor_curve(run_dir: Path, bins: int = CURVE_BINS) -> dict:
-    """The training episodes' mean reward per step (minus the two eyes' mean error, deg), in `bins`
-    equal spans of training steps: {"timesteps": [...], "reward_per_step": [...]}, from Monitor's CSVs."""
-    episodes = []
-    for path in (run_dir / "monitor").glob("*.monitor.csv"):
-        with path.open() as f:
-            next(f)  # Monitor's JSON header line
-            episodes += [(float(row["t"]), float(row["r"]), int(row["l"])) for row in csv.DictReader(f)]
-    episodes.sort()
-    out = {"timesteps": [], "reward_per_step": []}
-    if not episodes:
-        return out
-    steps = np.cumsum([length for _, _, length in episodes])
-    reward = np.array([r for _, r, _ in episodes])
-    length = np.array([length for _, _, length in episodes])
-    edges = np.linspace(0, steps[-1], bins + 1)
-    which = np.clip(np.searchsorted(edges, steps, side="left") - 1, 0, bins - 1)
-    for b in range(bins):
-        m = which == b
-        if m.any():
-            out["timesteps"].append(int(round((edges[b] + edges[b + 1]) / 2)))
-            out["reward_per_step"].append(round(float(reward[m].sum() / length[m].sum()), 4))
-    return out
 
 
 def score(task: str, policy: str, out_dir: Path) -> dict:

@@ -1,0 +1,183 @@
+"""The image-only agent beside the paper's controller: the pixels preset (`dijit train --agent
+pixels`: both eye images and the motor values, no detector features) trained on build 0 for three
+seeds, each scored on the paper's protocol at its 50k checkpoint and at the end, one ablation per
+choice the preset makes, the homography calibrated on build 0 on the same trials, and the
+learning curves (docs/pixels_learning_curve.png).
+
+figures.py's `pixels_ppo` section runs it; alone:
+`MUJOCO_GL=egl python benchmarks/pixels_agents.py --work DIR [--out FILE]`.
+A finished run folder in DIR whose config is the one asked for is scored again, not retrained.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the other benchmark scripts, importable by name
+
+from agent_runs import checkpoint_runs, monitor_curve, trained_run  # noqa: E402  (benchmarks/agent_runs.py)
+
+ROOT = Path(__file__).resolve().parent.parent
+SEEDS = (0, 1, 2)
+CHECKPOINT_FREQ = 50_000
+TRIALS = (91, 84)  # the paper's protocol: from home, from the previous fixation
+EYES = ("left", "right")
+CURVE_PNG = ROOT / "docs" / "pixels_learning_curve.png"
+# name -> (what the preset's config changes, as `dijit train --set` would): the preset without one
+# of its choices, trained on seed 0
+ABLATIONS = {
+    # the previous preset, as run: `--set ppo.batch_size=256 --set checkpoint_freq=0`
+    "batch_256": {"ppo": {"batch_size": 256}, "checkpoint_freq": 0},
+}
+
+
+def pixels_config(seed: int = 0, changes: dict | None = None):
+    """The pixels preset as `dijit train --agent pixels --set seed=S --set eval_freq=0
+    --set checkpoint_freq=50000` makes it, with `changes` (top-level fields, and "ppo": {field: value})."""
+    import agents
+
+    changes = dict(changes or {})
+    base = agents.preset("pixels")
+    ppo = dataclasses.replace(base.ppo, **changes.pop("ppo", {}))
+    fields = {"seed": seed, "eval_freq": 0, "checkpoint_freq": CHECKPOINT_FREQ, "ppo": ppo, **changes}
+    return dataclasses.replace(base, **fields)
+
+
+def protocol_score(policy: str, out_dir: Path, *, obs_mode: str = "features", env_kwargs=None) -> dict:
+    """Mean primary and corrective error per eye on build 0, the paper's 175 trials (as
+    `dijit evaluate --policy P --repeatability 0 0`)."""
+    from dijit_gym.evaluation.evaluate import evaluate
+    from dijit_gym.evaluation.protocol import ProtocolConfig
+
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    report, _ = evaluate(
+        policy,
+        build=0,
+        out_dir=out_dir,
+        config=ProtocolConfig(n_home=TRIALS[0], n_previous=TRIALS[1], repeat_positions=0, repeats=0, seed=0),
+        obs_mode=obs_mode,
+        env_kwargs=env_kwargs,
+        progress=False,
+    )
+    return {
+        cam: {f"{s}_mean_deg": round(float(report["eyes"][cam][s]["mean_deg"]), 6) for s in ("primary", "corrective")}
+        for cam in EYES
+    }
+
+
+def run_result(config, run_dir: Path, work: Path) -> dict:
+    """Train (or reuse) one run; its final agent's and its checkpoints' scores, its training curve."""
+    from agents.compare import agent_env_kwargs
+
+    summary = trained_run(config, run_dir)
+    kwargs = agent_env_kwargs(config)
+    checkpoints = {
+        str(steps): protocol_score(f"ppo:{folder}", work / f"eval_{steps}", obs_mode="pixels", env_kwargs=kwargs)
+        for steps, folder in checkpoint_runs(config, run_dir, work / "checkpoints")
+        if steps < summary["timesteps"]
+    }
+    return {
+        "timesteps": summary["timesteps"],
+        "train_wall_s": summary["train_wall_s"],
+        "steps_per_s": summary["steps_per_s"],
+        "final": protocol_score(f"ppo:{run_dir}", work / "eval_final", obs_mode="pixels", env_kwargs=kwargs),
+        "checkpoints": checkpoints,
+        "training_curve": monitor_curve(run_dir),
+    }
+
+
+def summarise(per_seed: dict, homography: dict) -> dict:
+    """Mean, sd, min and max over seeds of each eye's final primary and corrective error, and how
+    far below the homography's the mean primary error is."""
+    out = {}
+    for cam in EYES:
+        primary = [r["final"][cam]["primary_mean_deg"] for r in per_seed.values()]
+        corrective = [r["final"][cam]["corrective_mean_deg"] for r in per_seed.values()]
+        mean = statistics.fmean(primary)
+        out[cam] = {
+            "primary_mean_deg": round(mean, 6),
+            "primary_sd_deg": round(statistics.stdev(primary), 6) if len(primary) > 1 else 0.0,
+            "primary_min_deg": min(primary),
+            "primary_max_deg": max(primary),
+            "corrective_mean_deg": round(statistics.fmean(corrective), 6),
+            "below_homography": round(1.0 - mean / homography[cam]["primary_mean_deg"], 6),
+        }
+    return out
+
+
+def draw_curves(result: dict, path: Path | None = None) -> Path:
+    """Left: each seed's primary error (mean of the eyes) at its checkpoint and at the end, beside the
+    homography's; right: the training episodes' reward per step, per seed and per ablation."""
+    from dijit_gym.evaluation.comparison_plots import pyplot, save_figure
+
+    def both(scores: dict) -> float:
+        return statistics.fmean(scores[cam]["primary_mean_deg"] for cam in EYES)
+
+    plt = pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
+    for seed, r in result["seeds"].items():
+        points = sorted((int(k), both(v)) for k, v in r["checkpoints"].items()) + [(r["timesteps"], both(r["final"]))]
+        xs, ys = zip(*points, strict=True)
+        left.plot(xs, ys, "o-", label=f"pixels PPO, seed {seed}")
+        right.plot(r["training_curve"]["timesteps"], r["training_curve"]["reward_per_step"], label=f"seed {seed}")
+    for name, r in result["ablations"].items():
+        left.plot([r["timesteps"]], [both(r["final"])], "s", color="0.5", label=f"{name}, seed 0")
+        right.plot(
+            r["training_curve"]["timesteps"], r["training_curve"]["reward_per_step"], color="0.5", ls=":", label=name
+        )
+    left.axhline(both(result["homography"]), color="k", ls="--", lw=1, label="homography (calibrated)")
+    left.set_xlabel("training saccades")
+    left.set_ylabel("mean primary error, both eyes (deg)")
+    left.set_title("the paper's 175 trials, build 0")
+    left.legend(fontsize=7)
+    right.set_xlabel("training saccades")
+    right.set_ylabel("training reward per step (-deg)")
+    right.set_title("training episodes (with exploration noise)")
+    right.legend(fontsize=7)
+    return save_figure(fig, path or CURVE_PNG)
+
+
+def pixels_ppo(work: Path) -> dict:
+    """figures.py's section: the seeds, the ablations, the homography, the curves drawn."""
+    homography = protocol_score("homography", work / "eval_homography")
+    seeds = {str(s): run_result(pixels_config(s), work / f"pixels_seed{s}", work / f"seed{s}") for s in SEEDS}
+    ablations = {
+        name: run_result(pixels_config(0, changes), work / f"pixels_{name}", work / name)
+        for name, changes in ABLATIONS.items()
+    }
+    result = {
+        "timesteps": next(iter(seeds.values()))["timesteps"],
+        "seeds": seeds,
+        "summary": summarise(seeds, homography),
+        "ablations": ablations,
+        "homography": homography,
+        "train_wall_s_mean": round(statistics.fmean(r["train_wall_s"] for r in seeds.values()), 1),
+        "command": f"dijit train --agent pixels --set seed=S --set eval_freq=0 --set checkpoint_freq={CHECKPOINT_FREQ} "
+        "(S = 0, 1, 2), then dijit evaluate --policy ppo:RUN --obs-mode pixels --repeatability 0 0",
+    }
+    draw_curves(result)
+    return result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", type=Path, required=True, help="run folders and reports go here")
+    parser.add_argument("--out", type=Path, default=None, help="write the JSON here (default: print it)")
+    args = parser.parse_args(argv)
+    text = json.dumps(pixels_ppo(args.work), indent=1) + "\n"
+    if args.out is None:
+        print(text)
+    else:
+        args.out.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
