@@ -45,7 +45,7 @@ class EyesExtractor(BaseFeaturesExtractor):
         super().__init__(observation_space, features_dim)
         layers, c_in = [], image.shape[0]
         for i, c_out in enumerate(channels):
-            # The first layer halves the resolution; the rest keep it (the marker is a few pixels).
+            # The first two layers halve the resolution, the rest keep it (the marker is a few pixels).
             layers += [nn.Conv2d(c_in, c_out, 5 if i == 0 else 3, stride=2 if i < 2 else 1), nn.ReLU()]
             c_in = c_out
         self.cnn = nn.Sequential(*layers)

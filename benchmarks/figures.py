@@ -12,6 +12,10 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
 - ablations: what the features agent's lead comes from: the ppo section's run (seed 0) retrained
   with one thing changed (its IMUs' white noise raised a hundredfold, its IMUs hidden), scored on
   build 0 as the ppo section scores it.
+- pixels_ppo: the image-only agent (`benchmarks/pixels_agents.py`): the pixels preset trained on
+  build 0 for three seeds (scored at 50k and 100k saccades) and with minibatches of 256 (the
+  previous preset), beside the homography on the same trials; and trained over builds 1-16,
+  scored on the held-out builds; draws docs/pixels_learning_curve.png.
 - tasks_ppo: each task's PPO preset (pursuit, stabilize, search; `benchmarks/task_agents.py`)
   trained on build 0 and scored, with its checkpoints, beside the task's baseline on the same 20
   seeded episodes; draws docs/task_learning_curves.png.
@@ -42,6 +46,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -55,6 +60,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # the other benchmark scripts, importable by name
 
 from machine_info import machine_info  # noqa: E402
+from pixels_agents import ABLATION_LABELS as PIXELS_ABLATION_LABELS  # noqa: E402
+from pixels_agents import pixels_ppo  # noqa: E402
 from task_agents import tasks_ppo  # noqa: E402
 
 from dijit_gym import TWIN_VERSION  # noqa: E402
@@ -112,6 +119,19 @@ BANDS = {
     "training_bench.features.train_steps_per_s": (200, 3000),
     "training_bench.pixels.env_*_steps_per_s": (100, 1500),
     "training_bench.pixels.train_steps_per_s": (30, 600),
+    "training_bench.pixels_side_by_side.*_steps_per_s": (15, 600),
+    # The pixels preset over three seeds on build 0 (recorded: 0.77 / 0.87 deg, sd 0.05 / 0.02, against
+    # the homography's 1.08 / 1.01 on the same trials), the previous preset (0.96 / 1.02), and over builds 1-16.
+    "pixels_ppo.summary.*.primary_mean_deg": (0.6, 1.05),
+    "pixels_ppo.summary.*.primary_sd_deg": (0.0, 0.2),
+    "pixels_ppo.seeds.*.final.*.primary_mean_deg": (0.55, 1.15),
+    "pixels_ppo.seeds.*.checkpoints.*.*.primary_mean_deg": (0.55, 1.4),
+    "pixels_ppo.ablations.*.final.*.primary_mean_deg": (0.6, 1.4),
+    "pixels_ppo.homography.*.primary_mean_deg": (0.9, 1.25),
+    "pixels_ppo.over_builds.builds.*.*.primary_mean_deg": (0.7, 2.0),
+    "pixels_ppo.train_wall_s_mean": (300, 9000),
+    # the pixels CNN's per-eye passes and minibatches of 64 against TRAINING_BEFORE: 1.20x recorded (target 1.5x)
+    "training_bench.pixels_side_by_side.ratio": (1.0, 3.0),
     # PPO at 100k saccades over three seeds (the spread is a seed's luck, not the machine's).
     "ppo.build0.*.primary_mean_deg": (0.6, 0.95),
     "ppo.build0.*.primary_sd_deg": (0.0, 0.15),
@@ -204,8 +224,8 @@ def error_budget(work: Path) -> dict:
     return {"build_seed": 0, "variants": variants, "command": "python benchmarks/error_budget.py 0"}
 
 
-def _run_json(cmd: list[str], env: dict | None = None, out_file: Path | None = None) -> dict:
-    run = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **(env or {})}, cwd=ROOT)
+def _run_json(cmd: list[str], env: dict | None = None, out_file: Path | None = None, cwd: Path = ROOT) -> dict:
+    run = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **(env or {})}, cwd=cwd)
     if run.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed: {run.stderr.strip().splitlines()[-1:]}")
     return json.loads(out_file.read_text() if out_file is not None else run.stdout)
@@ -265,6 +285,20 @@ def calibration_bench(work: Path) -> dict:
     return out
 
 
+TRAINING_BEFORE = "c26e9f3"  # the last commit before the pixels agent's per-eye passes and minibatches of 64
+# one pixels training measurement: its preset for PIXELS_AB_STEPS steps, by the code under sys.argv[1]
+PIXELS_AB_SCRIPT = """
+import dataclasses, json, sys
+sys.path.insert(0, sys.argv[1] + "/benchmarks")
+from bench_training import train_rate
+from agents.presets import preset
+config = dataclasses.replace(preset("pixels"), eval_freq=0, checkpoint_freq=0, device="cpu")
+print(json.dumps(train_rate(config, int(sys.argv[2]))))
+"""
+PIXELS_AB_STEPS = 2048
+PIXELS_AB_ROUNDS = 2
+
+
 def training_bench(work: Path) -> dict:
     result = _run_json([sys.executable, str(HERE / "bench_training.py")])
     out = {
@@ -275,8 +309,45 @@ def training_bench(work: Path) -> dict:
         }
         for agent in ("features", "pixels")
     }
+    out["pixels_side_by_side"] = pixels_training_side_by_side(work)
     out["command"] = "python benchmarks/bench_training.py"
     return out
+
+
+def pixels_training_side_by_side(work: Path) -> dict:
+    """Pixels PPO training steps/s of TRAINING_BEFORE's code and preset and of this checkout's, in
+    alternating rounds, each in its own process on the same machine (its C tick loop copied in)."""
+    before = extract_commit(TRAINING_BEFORE, work / "before", ("agents", "baselines", "benchmarks", "dijit_gym"))
+    for kernel in (ROOT / "dijit_gym" / "sim").glob("_tick_loop*.so"):
+        shutil.copy2(kernel, before / "dijit_gym" / "sim" / kernel.name)
+    rounds = {"before": [], "after": []}
+    for r in range(PIXELS_AB_ROUNDS):
+        for label in ("before", "after") if r % 2 == 0 else ("after", "before"):
+            code = before if label == "before" else ROOT
+            env = {**os.environ, "PYTHONPATH": str(code), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+            # run in the code's own folder: `python -c` puts the working directory first on sys.path
+            cmd = [sys.executable, "-c", PIXELS_AB_SCRIPT, str(code), str(PIXELS_AB_STEPS)]
+            row = _run_json(cmd, env=env, cwd=code)
+            rounds[label].append({k: row[k] for k in ("steps_per_s", "rollout_share")})
+    median = {k: statistics.median(r["steps_per_s"] for r in v) for k, v in rounds.items()}
+    return {
+        "before_commit": TRAINING_BEFORE,
+        "rounds": rounds,
+        "before_steps_per_s": median["before"],
+        "after_steps_per_s": median["after"],
+        "ratio": round(median["after"] / median["before"], 3),
+        "target_ratio": 1.5,
+    }
+
+
+def extract_commit(commit: str, dest: Path, paths: tuple[str, ...]) -> Path:
+    """`paths` of `commit` written under `dest` (git archive; a clone with its history is needed)."""
+    dest.mkdir(parents=True, exist_ok=True)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit, *paths], capture_output=True)
+    if archive.returncode != 0:
+        raise RuntimeError(f"git archive {commit} failed (a clone with its history is needed)")
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive.stdout, check=True)
+    return dest
 
 
 def ppo(work: Path) -> dict:
@@ -491,14 +562,7 @@ LINE_NOISE_BEFORE = "9b0ebf2"  # the last commit whose frames had no leading del
 
 def line_noise(work: Path) -> dict:
     """Line-noise campaign on this code and on LINE_NOISE_BEFORE's, same machine, same run."""
-    before = work / "before"
-    before.mkdir()
-    archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", LINE_NOISE_BEFORE, "hw_bridge", "dijit_gym"], capture_output=True
-    )
-    if archive.returncode != 0:
-        raise RuntimeError(f"git archive {LINE_NOISE_BEFORE} failed (a clone with its history is needed)")
-    subprocess.run(["tar", "-x", "-C", str(before)], input=archive.stdout, check=True)
+    before = extract_commit(LINE_NOISE_BEFORE, work / "before", ("hw_bridge", "dijit_gym"))
     script = [sys.executable, str(HERE / "bench_line_noise.py")]
     keep = ("link_timeouts", "ticks_completed", "commands_resent", "tick_latency_ms")
     out = {}
@@ -518,6 +582,7 @@ SECTIONS = {
     "training_bench": training_bench,
     "ppo": ppo,
     "ablations": ablations,
+    "pixels_ppo": pixels_ppo,
     "tasks_ppo": tasks_ppo,
     "demo": demo,
     "hardware_link": hardware_link,
@@ -674,7 +739,7 @@ def shape_table(figures: dict) -> str:
     return "\n".join(rows)
 
 
-def ppo_table(f: dict, controller: dict) -> str:
+def ppo_table(f: dict, controller: dict, pixels: dict) -> str:
     b0, rnd = f["build0"], controller["random"]["0"]
     primary = " / ".join(f"{b0[c]['primary_mean_deg']:.2f} (sd {b0[c]['primary_sd_deg']:.2f})" for c in EYES)
     held = ", ".join(_pair(f["held_out"][str(b)], "primary_mean_deg").replace(" ", "") for b in HELD_OUT_BUILDS)
@@ -688,6 +753,7 @@ def ppo_table(f: dict, controller: dict) -> str:
             "|---|---|---|---|",
             f"| PPO features, trained on build 0, {f['timesteps'] // 1000}k saccades, mean (sd) over "
             f"{len(f['seeds'])} seeds | {primary} | {_pair(b0, 'corrective_mean_deg')} | {held} |",
+            *pixels_rows(pixels),
             f"| homography, calibrated on each build (twin version {twin_version_of(controller)}) "
             f"| {_pair(homography, 'primary_mean_deg')} | {_pair(homography, 'corrective_mean_deg')} | {held_h} |",
             f"| random actions | {_pair(rnd, 'primary_mean_deg')} | {_pair(rnd, 'corrective_mean_deg')} | |",
@@ -767,6 +833,54 @@ def task_bench_text(tasks: dict) -> str:
     )
 
 
+def pixels_rows(f: dict) -> list[str]:
+    """The image-only agent's rows of the PPO table: over seeds on build 0, and over builds 1-16."""
+    s, over = f["summary"], f["over_builds"]
+    primary = " / ".join(f"{s[c]['primary_mean_deg']:.2f} (sd {s[c]['primary_sd_deg']:.2f})" for c in EYES)
+    held = ", ".join(_pair(over["builds"][str(b)], "primary_mean_deg").replace(" ", "") for b in HELD_OUT_BUILDS)
+    return [
+        f"| PPO pixels (eye images and motor values only), trained on build 0, {f['timesteps'] // 1000}k saccades, "
+        f"mean (sd) over {len(f['seeds'])} seeds | {primary} | {_pair(s, 'corrective_mean_deg')} | |",
+        f"| PPO pixels, trained on builds 1-16, {over['timesteps'] // 1000}k saccades, seed 0 | | | {held} |",
+    ]
+
+
+def pixels_ablation_table(f: dict) -> str:
+    """The pixels preset against itself without one choice, beside the homography on the same trials."""
+    home = f["homography"]
+
+    def mean_of(runs: list, stage: str) -> dict:
+        return {c: statistics.fmean(r[c][f"{stage}_mean_deg"] for r in runs) for c in EYES}
+
+    def row(policy: str, runs: list, wall_s: float | None = None) -> str:
+        primary = mean_of(runs, "primary")
+        below = " / ".join(f"{round(100 * (1 - primary[c] / home[c]['primary_mean_deg']))}" for c in EYES)
+        wall = "" if wall_s is None else f"{wall_s / 60:.0f} min"
+        return f"| {policy} | {_pair(primary)} | {below} % | {_pair(mean_of(runs, 'corrective'))} | {wall} |"
+
+    seeds = f["seeds"]
+    rows = [
+        "| pixels agent, build 0 | primary | below the homography | after corrective | training |",
+        "|---|---|---|---|---|",
+        row(
+            f"the preset, {f['timesteps'] // 1000}k saccades, mean of {len(seeds)} seeds",
+            [r["final"] for r in seeds.values()],
+            f["train_wall_s_mean"],
+        ),
+        row("the preset, seed 0", [seeds["0"]["final"]], seeds["0"]["train_wall_s"]),
+    ]
+    for steps in sorted({int(k) for r in seeds.values() for k in r["checkpoints"]}):
+        runs = [r["checkpoints"][str(steps)] for r in seeds.values() if str(steps) in r["checkpoints"]]
+        rows.append(row(f"its checkpoint at {steps // 1000}k saccades, mean of {len(runs)} seeds", runs))
+    for name, r in f["ablations"].items():
+        rows.append(row(f"{PIXELS_ABLATION_LABELS.get(name, name)}, seed 0", [r["final"]], r["train_wall_s"]))
+    rows.append(
+        f"| homography, calibrated on build 0 (the same trials) | {_pair(home, 'primary_mean_deg')} | "
+        f"| {_pair(home, 'corrective_mean_deg')} | |"
+    )
+    return "\n".join(rows)
+
+
 def task_agents_table(f: dict) -> str:
     """Each task's PPO agent beside its baseline on the same episodes (left / right where per eye)."""
     rows = ["| task | policy | scores (left / right where per eye) |", "|---|---|---|"]
@@ -836,7 +950,7 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     readme = {
         "controller table": controller_table(figures["controller"]),
         "shape table": shape_table(figures),
-        "ppo table": ppo_table(ppo_f, controller_of(figures, "ppo")),
+        "ppo table": ppo_table(ppo_f, controller_of(figures, "ppo"), figures["pixels_ppo"]),
         "bench table": bench_table(bench),
         "error budget": error_budget_table(v),
         "render floor": f"{bench['c']['pixels']['render_floor_ms_per_image']:.2f} ms per 84x84 image",
@@ -866,14 +980,24 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     ]
     readme["hardware link"] = hardware_link_text(figures["hardware_link"])
     agents_md = {"ppo seeds": seeds, "training bench": "\n".join(rows)}
+    agents_md["pixels ablations"] = pixels_ablation_table(figures["pixels_ppo"])
     agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, controller_of(figures, "ablations"))
     readme["task agents table"] = task_agents_table(figures["tasks_ppo"])
     readme["task bench"] = task_bench_text(bench["tasks"])
     hardware_md = {"line noise table": line_noise_table(figures["line_noise"])}
+    side = train["pixels_side_by_side"]
+    verdict = "met" if side["ratio"] >= side["target_ratio"] else "missed"
+    performance_md = {
+        "pixels training side by side": (
+            f"{side['before_steps_per_s']:.1f} steps/s before, {side['after_steps_per_s']:.1f} after: "
+            f"{side['ratio']:.2f}x (target {side['target_ratio']:g}x: {verdict})"
+        )
+    }
     return (
         {name: ("README.md", text) for name, text in readme.items()}
         | {name: ("docs/agents.md", text) for name, text in agents_md.items()}
         | {name: ("docs/hardware.md", text) for name, text in hardware_md.items()}
+        | {name: ("docs/performance.md", text) for name, text in performance_md.items()}
     )
 
 

@@ -1,8 +1,9 @@
 """The image-only agent beside the paper's controller: the pixels preset (`dijit train --agent
 pixels`: both eye images and the motor values, no detector features) trained on build 0 for three
 seeds, each scored on the paper's protocol at its 50k checkpoint and at the end, one ablation per
-choice the preset makes, the homography calibrated on build 0 on the same trials, and the
-learning curves (docs/pixels_learning_curve.png).
+choice the preset makes, the homography calibrated on build 0 on the same trials, the preset
+trained over builds 1-16 and scored on builds it never saw, and the learning curves
+(docs/pixels_learning_curve.png).
 
 figures.py's `pixels_ppo` section runs it; alone:
 `MUJOCO_GL=egl python benchmarks/pixels_agents.py --work DIR [--out FILE]`.
@@ -25,6 +26,7 @@ from agent_runs import checkpoint_runs, monitor_curve, trained_run  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SEEDS = (0, 1, 2)
+HELD_OUT_BUILDS = (100, 101, 102)  # as figures.py's: outside the distribution's builds 1-16
 CHECKPOINT_FREQ = 50_000
 TRIALS = (91, 84)  # the paper's protocol: from home, from the previous fixation
 EYES = ("left", "right")
@@ -35,22 +37,23 @@ ABLATIONS = {
     # the previous preset, as run: `--set ppo.batch_size=256 --set checkpoint_freq=0`
     "batch_256": {"ppo": {"batch_size": 256}, "checkpoint_freq": 0},
 }
+ABLATION_LABELS = {"batch_256": "minibatches of 256 (the previous preset)"}
 
 
-def pixels_config(seed: int = 0, changes: dict | None = None):
-    """The pixels preset as `dijit train --agent pixels --set seed=S --set eval_freq=0
+def pixels_config(seed: int = 0, changes: dict | None = None, builds: str = "single"):
+    """The pixels preset as `dijit train --agent pixels [--builds B] --set seed=S --set eval_freq=0
     --set checkpoint_freq=50000` makes it, with `changes` (top-level fields, and "ppo": {field: value})."""
     import agents
 
     changes = dict(changes or {})
-    base = agents.preset("pixels")
+    base = agents.preset("pixels", builds=builds)
     ppo = dataclasses.replace(base.ppo, **changes.pop("ppo", {}))
     fields = {"seed": seed, "eval_freq": 0, "checkpoint_freq": CHECKPOINT_FREQ, "ppo": ppo, **changes}
     return dataclasses.replace(base, **fields)
 
 
-def protocol_score(policy: str, out_dir: Path, *, obs_mode: str = "features", env_kwargs=None) -> dict:
-    """Mean primary and corrective error per eye on build 0, the paper's 175 trials (as
+def protocol_score(policy: str, out_dir: Path, *, build=0, obs_mode: str = "features", env_kwargs=None) -> dict:
+    """Mean primary and corrective error per eye on `build`, the paper's 175 trials (as
     `dijit evaluate --policy P --repeatability 0 0`)."""
     from dijit_gym.evaluation.evaluate import evaluate
     from dijit_gym.evaluation.protocol import ProtocolConfig
@@ -59,7 +62,7 @@ def protocol_score(policy: str, out_dir: Path, *, obs_mode: str = "features", en
         shutil.rmtree(out_dir)
     report, _ = evaluate(
         policy,
-        build=0,
+        build=build,
         out_dir=out_dir,
         config=ProtocolConfig(n_home=TRIALS[0], n_previous=TRIALS[1], repeat_positions=0, repeats=0, seed=0),
         obs_mode=obs_mode,
@@ -89,6 +92,29 @@ def run_result(config, run_dir: Path, work: Path) -> dict:
         "steps_per_s": summary["steps_per_s"],
         "final": protocol_score(f"ppo:{run_dir}", work / "eval_final", obs_mode="pixels", env_kwargs=kwargs),
         "checkpoints": checkpoints,
+        "training_curve": monitor_curve(run_dir),
+    }
+
+
+def over_builds(work: Path) -> dict:
+    """The preset trained over the distribution (builds 1-16, one env each), scored on builds it
+    never saw; the homography on those builds is the controller section's (the same trials)."""
+    from agents.compare import agent_env_kwargs
+
+    config = pixels_config(0, builds="distribution")
+    run_dir = work / "pixels_distribution"
+    summary = trained_run(config, run_dir)
+    kwargs = agent_env_kwargs(config)
+    return {
+        "timesteps": summary["timesteps"],
+        "train_wall_s": summary["train_wall_s"],
+        "steps_per_s": summary["steps_per_s"],
+        "builds": {
+            str(b): protocol_score(
+                f"ppo:{run_dir}", work / f"distribution_eval_{b}", build=b, obs_mode="pixels", env_kwargs=kwargs
+            )
+            for b in HELD_OUT_BUILDS
+        },
         "training_curve": monitor_curve(run_dir),
     }
 
@@ -128,9 +154,10 @@ def draw_curves(result: dict, path: Path | None = None) -> Path:
         left.plot(xs, ys, "o-", label=f"pixels PPO, seed {seed}")
         right.plot(r["training_curve"]["timesteps"], r["training_curve"]["reward_per_step"], label=f"seed {seed}")
     for name, r in result["ablations"].items():
-        left.plot([r["timesteps"]], [both(r["final"])], "s", color="0.5", label=f"{name}, seed 0")
+        label = ABLATION_LABELS.get(name, name)
+        left.plot([r["timesteps"]], [both(r["final"])], "s", color="0.5", label=f"{label}, seed 0")
         right.plot(
-            r["training_curve"]["timesteps"], r["training_curve"]["reward_per_step"], color="0.5", ls=":", label=name
+            r["training_curve"]["timesteps"], r["training_curve"]["reward_per_step"], color="0.5", ls=":", label=label
         )
     left.axhline(both(result["homography"]), color="k", ls="--", lw=1, label="homography (calibrated)")
     left.set_xlabel("training saccades")
@@ -158,9 +185,11 @@ def pixels_ppo(work: Path) -> dict:
         "summary": summarise(seeds, homography),
         "ablations": ablations,
         "homography": homography,
+        "over_builds": over_builds(work),
         "train_wall_s_mean": round(statistics.fmean(r["train_wall_s"] for r in seeds.values()), 1),
         "command": f"dijit train --agent pixels --set seed=S --set eval_freq=0 --set checkpoint_freq={CHECKPOINT_FREQ} "
-        "(S = 0, 1, 2), then dijit evaluate --policy ppo:RUN --obs-mode pixels --repeatability 0 0",
+        "(S = 0, 1, 2; and --builds distribution, seed 0), then dijit evaluate --policy ppo:RUN --obs-mode pixels "
+        "--repeatability 0 0 --build-seed N",
     }
     draw_curves(result)
     return result

@@ -53,10 +53,11 @@ def test_tiny_runs_are_scored_with_their_checkpoints_and_reused(tmp_path, monkey
     monkeypatch.setattr(
         pixels_agents,
         "pixels_config",
-        lambda seed=0, changes=None: dataclasses.replace(
-            tiny(real(seed, changes), timesteps=96), checkpoint_freq=0 if changes else 48, seed=seed
+        lambda seed=0, changes=None, builds="single": dataclasses.replace(
+            tiny(real(seed, changes, builds), timesteps=96), checkpoint_freq=0 if changes else 48, seed=seed
         ),
     )
+    monkeypatch.setattr(pixels_agents, "HELD_OUT_BUILDS", (100,))
     monkeypatch.setattr(pixels_agents, "SEEDS", (0, 1))
     monkeypatch.setattr(pixels_agents, "TRIALS", (2, 1))
     monkeypatch.setattr(pixels_agents, "CURVE_PNG", tmp_path / "curve.png")
@@ -66,6 +67,8 @@ def test_tiny_runs_are_scored_with_their_checkpoints_and_reused(tmp_path, monkey
         assert list(r["checkpoints"]) == ["48"], "the checkpoint before the end is scored, the end is the final"
         assert r["final"]["left"]["primary_mean_deg"] > 0
     assert result["ablations"]["batch_256"]["checkpoints"] == {}
+    assert list(result["over_builds"]["builds"]) == ["100"]
+    assert result["over_builds"]["builds"]["100"]["right"]["primary_mean_deg"] > 0
     assert result["homography"]["left"]["primary_mean_deg"] < result["summary"]["left"]["primary_mean_deg"]
     assert result["summary"]["left"]["below_homography"] < 0  # 96 steps learn nothing
     model = tmp_path / "pixels_seed1" / "model.zip"
