@@ -5,6 +5,7 @@ pixels_agents.py."""
 from __future__ import annotations
 
 import csv
+import json
 import shutil
 import sys
 from pathlib import Path
@@ -66,3 +67,12 @@ def monitor_curve(run_dir: Path, bins: int = 20) -> dict:
             out["timesteps"].append(int(round((edges[b] + edges[b + 1]) / 2)))
             out["reward_per_step"].append(round(float(reward[m].sum() / length[m].sum()), 4))
     return out
+
+
+def write_json(result: dict, out: Path | None) -> None:
+    """A script's result as indented JSON into `out`, or on stdout without one."""
+    text = json.dumps(result, indent=1) + "\n"
+    if out is None:
+        print(text)
+    else:
+        out.write_text(text)

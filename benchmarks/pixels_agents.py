@@ -1,8 +1,8 @@
 """The image-only agent beside the paper's controller: the pixels preset (`dijit train --agent
 pixels`: both eye images and the motor values, no detector features) trained on build 0 for three
-seeds, each scored on the paper's protocol at its 50k checkpoint and at the end, one ablation per
-choice the preset makes, the homography calibrated on build 0 on the same trials, the preset
-trained over builds 1-16 and scored on builds it never saw, and the learning curves
+seeds, each scored on the paper's protocol at its checkpoints (every 50k saccades) and at the end;
+one ablation per choice the preset makes; the homography calibrated on build 0 on the same trials;
+the preset trained over builds 1-16 and scored on builds it never saw; and the learning curves
 (docs/pixels_learning_curve.png).
 
 figures.py's `pixels_ppo` section runs it; alone:
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import shutil
 import statistics
 import sys
@@ -22,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the other benchmark scripts, importable by name
 
-from agent_runs import checkpoint_runs, monitor_curve, trained_run  # noqa: E402  (benchmarks/agent_runs.py)
+from agent_runs import checkpoint_runs, monitor_curve, trained_run, write_json  # noqa: E402  (benchmarks/agent_runs.py)
 
 ROOT = Path(__file__).resolve().parent.parent
 SEEDS = (0, 1, 2)
@@ -84,7 +83,7 @@ def run_result(config, run_dir: Path, work: Path) -> dict:
     checkpoints = {
         str(steps): protocol_score(f"ppo:{folder}", work / f"eval_{steps}", obs_mode="pixels", env_kwargs=kwargs)
         for steps, folder in checkpoint_runs(config, run_dir, work / "checkpoints")
-        if steps < summary["timesteps"]
+        if steps < summary["timesteps"]  # a checkpoint at the last step is the final agent itself
     }
     return {
         "timesteps": summary["timesteps"],
@@ -200,11 +199,7 @@ def main(argv=None) -> int:
     parser.add_argument("--work", type=Path, required=True, help="run folders and reports go here")
     parser.add_argument("--out", type=Path, default=None, help="write the JSON here (default: print it)")
     args = parser.parse_args(argv)
-    text = json.dumps(pixels_ppo(args.work), indent=1) + "\n"
-    if args.out is None:
-        print(text)
-    else:
-        args.out.write_text(text)
+    write_json(pixels_ppo(args.work), args.out)
     return 0
 
 

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import shutil
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the other benchmark scripts, importable by name
 
-from agent_runs import checkpoint_runs, monitor_curve, trained_run  # noqa: E402  (benchmarks/agent_runs.py)
+from agent_runs import checkpoint_runs, monitor_curve, trained_run, write_json  # noqa: E402  (benchmarks/agent_runs.py)
 
 ROOT = Path(__file__).resolve().parent.parent
 TASKS = ("pursuit", "stabilize", "search")
@@ -135,11 +134,7 @@ def main(argv=None) -> int:
     if not tasks or any(t not in TASKS for t in tasks):
         print(f"task_agents.py: --tasks takes names among {', '.join(TASKS)}, got {args.tasks!r}", file=sys.stderr)
         return 2
-    text = json.dumps(tasks_ppo(args.work, tasks), indent=1) + "\n"
-    if args.out is None:
-        print(text)
-    else:
-        args.out.write_text(text)
+    write_json(tasks_ppo(args.work, tasks), args.out)
     return 0
 
 

@@ -10,6 +10,20 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_benchmark(name: str):
+    """benchmarks/NAME.py as a module (the folder is not a package; its scripts import each other
+    by name, which they arrange themselves)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 # report.json's per-eye, per-phase fields, as issue 3 lists them.
 REPORT_SUMMARY_KEYS = (
     "mean_deg",

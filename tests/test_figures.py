@@ -4,7 +4,6 @@ Fast: the recorded file covers every band, every figure lies in its band, and RE
 docs/agents.md contain each quoted text as the recorded figures give it. Slow: each section run afresh.
 """
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -12,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
+from conftest import load_benchmark
+
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("figures", ROOT / "benchmarks" / "figures.py")
-figures = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(figures)
+figures = load_benchmark("figures")
 
 
 @pytest.fixture(scope="module")

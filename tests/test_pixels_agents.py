@@ -2,16 +2,13 @@
 protocol with their checkpoints beside the homography, summarised over seeds, and reused."""
 
 import dataclasses
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("pixels_agents", ROOT / "benchmarks" / "pixels_agents.py")
-pixels_agents = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(pixels_agents)
+from conftest import load_benchmark
+
+pixels_agents = load_benchmark("pixels_agents")
 
 
 def test_the_config_is_the_presets_with_the_seed_checkpoints_and_changes():

@@ -2,16 +2,13 @@
 from Monitor's files, and a finished run scored again rather than retrained."""
 
 import dataclasses
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("task_agents", ROOT / "benchmarks" / "task_agents.py")
-task_agents = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(task_agents)
+from conftest import load_benchmark
+
+task_agents = load_benchmark("task_agents")
 
 
 def test_the_config_is_the_presets_with_the_seed_and_checkpoints():
