@@ -36,8 +36,8 @@ recorded file against them (and, marked slow, a fresh run). Timings depend on th
 its load: their bands are wide and the file records the machine.
 
 Run: `MUJOCO_GL=egl python benchmarks/figures.py [--only SECTION[,SECTION]] [--out FILE]`
-(default out: benchmarks/results/figures.json; all sections take 4-5 hours on 2 cores,
-the PPO trainings most of it: tasks_ppo alone about 2 h).
+(default out: benchmarks/results/figures.json; all sections take 7-9 hours on 2 cores,
+the PPO trainings most of it: tasks_ppo about 2 h, pixels_ppo 3-4 h).
 """
 
 from __future__ import annotations
