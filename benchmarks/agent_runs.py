@@ -1,6 +1,6 @@
 """A benchmark's PPO runs: train a config or reuse a finished run of it, its checkpoints as run
-folders the harness loads, and the training curve from Monitor's files. Used by task_agents.py and
-pixels_agents.py."""
+folders the harness loads, the training curve from Monitor's files, and an agent's score on the
+paper's protocol. Used by figures.py, task_agents.py and pixels_agents.py."""
 
 from __future__ import annotations
 
@@ -67,6 +67,32 @@ def monitor_curve(run_dir: Path, bins: int = 20) -> dict:
             out["timesteps"].append(int(round((edges[b] + edges[b + 1]) / 2)))
             out["reward_per_step"].append(round(float(reward[m].sum() / length[m].sum()), 4))
     return out
+
+
+def protocol_score(
+    policy: str, out_dir: Path, *, build=0, obs_mode: str = "features", env_kwargs=None, trials=(91, 84)
+) -> dict:
+    """Mean primary and corrective error per eye on `build`, over `trials` (from home, from the
+    previous fixation; default the paper's 175), as `dijit evaluate --policy P --repeatability 0 0`."""
+    from dijit_gym.evaluation.evaluate import evaluate
+    from dijit_gym.evaluation.protocol import ProtocolConfig
+    from dijit_gym.head import CAMERAS
+
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    report, _ = evaluate(
+        policy,
+        build=build,
+        out_dir=out_dir,
+        config=ProtocolConfig(n_home=trials[0], n_previous=trials[1], repeat_positions=0, repeats=0, seed=0),
+        obs_mode=obs_mode,
+        env_kwargs=env_kwargs,
+        progress=False,
+    )
+    return {
+        cam: {f"{s}_mean_deg": round(float(report["eyes"][cam][s]["mean_deg"]), 6) for s in ("primary", "corrective")}
+        for cam in CAMERAS
+    }
 
 
 def write_json(result: dict, out: Path | None) -> None:

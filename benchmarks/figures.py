@@ -59,6 +59,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # the other benchmark scripts, importable by name
 
+from agent_runs import protocol_score  # noqa: E402
 from machine_info import machine_info  # noqa: E402
 from pixels_agents import ABLATION_LABELS as PIXELS_ABLATION_LABELS  # noqa: E402
 from pixels_agents import pixels_ppo  # noqa: E402
@@ -440,7 +441,6 @@ def ablation(name: str, work: Path) -> dict:
 
     import agents
     from agents.compare import agent_env_kwargs
-    from dijit_gym.evaluation.evaluate import evaluate
     from dijit_gym.sim.build import BuildParams
     from dijit_gym.sim.build_file import save_build
 
@@ -466,20 +466,7 @@ def ablation(name: str, work: Path) -> dict:
     policies = [(f"ppo:{run_dir}", "agent", scoring)] + ([("homography", "homography", {})] if causes_off else [])
     result = {"train_wall_s": summary["train_wall_s"]}
     for policy, key, env_kwargs in policies:
-        report, _ = evaluate(
-            policy,
-            build=build,
-            out_dir=work / f"ablation_{name}_{key}",
-            config=_protocol(),
-            env_kwargs=env_kwargs,
-            progress=False,
-        )
-        figures = {
-            cam: {
-                f"{s}_mean_deg": round(float(report["eyes"][cam][s]["mean_deg"]), 6) for s in ("primary", "corrective")
-            }
-            for cam in EYES
-        }
+        figures = protocol_score(policy, work / f"ablation_{name}_{key}", build=build, env_kwargs=env_kwargs)
         if key == "agent":
             result.update(figures)
         else:

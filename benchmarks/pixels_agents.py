@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import shutil
 import statistics
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the other benchmark scripts, importable by name
 
-from agent_runs import checkpoint_runs, monitor_curve, trained_run, write_json  # noqa: E402  (benchmarks/agent_runs.py)
+from agent_runs import checkpoint_runs, monitor_curve, protocol_score, trained_run, write_json  # noqa: E402  (benchmarks/agent_runs.py)
 
 ROOT = Path(__file__).resolve().parent.parent
 SEEDS = (0, 1, 2)
@@ -51,26 +50,18 @@ def pixels_config(seed: int = 0, changes: dict | None = None, builds: str = "sin
     return dataclasses.replace(base, **fields)
 
 
-def protocol_score(policy: str, out_dir: Path, *, build=0, obs_mode: str = "features", env_kwargs=None) -> dict:
-    """Mean primary and corrective error per eye on `build`, the paper's 175 trials (as
-    `dijit evaluate --policy P --repeatability 0 0`)."""
-    from dijit_gym.evaluation.evaluate import evaluate
-    from dijit_gym.evaluation.protocol import ProtocolConfig
+def score(policy: str, out_dir: Path, *, build=0, env_kwargs=None) -> dict:
+    """A pixels agent's `protocol_score` on TRIALS."""
+    return protocol_score(policy, out_dir, build=build, obs_mode="pixels", env_kwargs=env_kwargs, trials=TRIALS)
 
-    if out_dir.exists():
-        shutil.rmtree(out_dir)
-    report, _ = evaluate(
-        policy,
-        build=build,
-        out_dir=out_dir,
-        config=ProtocolConfig(n_home=TRIALS[0], n_previous=TRIALS[1], repeat_positions=0, repeats=0, seed=0),
-        obs_mode=obs_mode,
-        env_kwargs=env_kwargs,
-        progress=False,
-    )
+
+def run_figures(summary: dict, run_dir: Path) -> dict:
+    """What a run's summary and Monitor's files say: its length, wall time, rate and training curve."""
     return {
-        cam: {f"{s}_mean_deg": round(float(report["eyes"][cam][s]["mean_deg"]), 6) for s in ("primary", "corrective")}
-        for cam in EYES
+        "timesteps": summary["timesteps"],
+        "train_wall_s": summary["train_wall_s"],
+        "steps_per_s": summary["steps_per_s"],
+        "training_curve": monitor_curve(run_dir),
     }
 
 
@@ -81,17 +72,14 @@ def run_result(config, run_dir: Path, work: Path) -> dict:
     summary = trained_run(config, run_dir)
     kwargs = agent_env_kwargs(config)
     checkpoints = {
-        str(steps): protocol_score(f"ppo:{folder}", work / f"eval_{steps}", obs_mode="pixels", env_kwargs=kwargs)
+        str(steps): score(f"ppo:{folder}", work / f"eval_{steps}", env_kwargs=kwargs)
         for steps, folder in checkpoint_runs(config, run_dir, work / "checkpoints")
         if steps < summary["timesteps"]  # a checkpoint at the last step is the final agent itself
     }
     return {
-        "timesteps": summary["timesteps"],
-        "train_wall_s": summary["train_wall_s"],
-        "steps_per_s": summary["steps_per_s"],
-        "final": protocol_score(f"ppo:{run_dir}", work / "eval_final", obs_mode="pixels", env_kwargs=kwargs),
+        **run_figures(summary, run_dir),
+        "final": score(f"ppo:{run_dir}", work / "eval_final", env_kwargs=kwargs),
         "checkpoints": checkpoints,
-        "training_curve": monitor_curve(run_dir),
     }
 
 
@@ -105,16 +93,11 @@ def over_builds(work: Path) -> dict:
     summary = trained_run(config, run_dir)
     kwargs = agent_env_kwargs(config)
     return {
-        "timesteps": summary["timesteps"],
-        "train_wall_s": summary["train_wall_s"],
-        "steps_per_s": summary["steps_per_s"],
+        **run_figures(summary, run_dir),
         "builds": {
-            str(b): protocol_score(
-                f"ppo:{run_dir}", work / f"distribution_eval_{b}", build=b, obs_mode="pixels", env_kwargs=kwargs
-            )
+            str(b): score(f"ppo:{run_dir}", work / f"distribution_eval_{b}", build=b, env_kwargs=kwargs)
             for b in HELD_OUT_BUILDS
         },
-        "training_curve": monitor_curve(run_dir),
     }
 
 
@@ -138,7 +121,7 @@ def summarise(per_seed: dict, homography: dict) -> dict:
 
 
 def draw_curves(result: dict, path: Path | None = None) -> Path:
-    """Left: each seed's primary error (mean of the eyes) at its checkpoint and at the end, beside the
+    """Left: each seed's primary error (mean of the eyes) at its checkpoints and at the end, beside the
     homography's; right: the training episodes' reward per step, per seed and per ablation."""
     from dijit_gym.evaluation.comparison_plots import pyplot, save_figure
 
@@ -172,7 +155,7 @@ def draw_curves(result: dict, path: Path | None = None) -> Path:
 
 def pixels_ppo(work: Path) -> dict:
     """figures.py's section: the seeds, the ablations, the homography, the curves drawn."""
-    homography = protocol_score("homography", work / "eval_homography")
+    homography = protocol_score("homography", work / "eval_homography", trials=TRIALS)
     seeds = {str(s): run_result(pixels_config(s), work / f"pixels_seed{s}", work / f"seed{s}") for s in SEEDS}
     ablations = {
         name: run_result(pixels_config(0, changes), work / f"pixels_{name}", work / name)
