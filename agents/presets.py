@@ -33,9 +33,9 @@ def preset(agent: str = "features", *, builds: str = "single", task: str = "fixa
         ppo = PPOParams(
             learning_rate=5e-4,
             n_steps=64,
-            # minibatches of 64: four times the gradient steps of 256 for the same compute per
+            # minibatches of 32: eight times the gradient steps of 256 for the same compute per
             # sample; learned faster within the 100k saccades (docs/agents.md, the pixels ablation)
-            batch_size=64,
+            batch_size=32,
             n_epochs=4,
             net_arch_pi=(128, 128),
             net_arch_vf=(128, 128),

@@ -286,7 +286,7 @@ def calibration_bench(work: Path) -> dict:
     return out
 
 
-TRAINING_BEFORE = "c26e9f3"  # the last commit before the pixels agent's per-eye passes and minibatches of 64
+TRAINING_BEFORE = "c26e9f3"  # the last commit before the pixels agent's per-eye passes and smaller minibatches
 # one pixels training measurement: its preset for PIXELS_AB_STEPS steps, by the code under sys.argv[1]
 PIXELS_AB_SCRIPT = """
 import dataclasses, json, sys

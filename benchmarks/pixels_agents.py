@@ -32,10 +32,12 @@ CURVE_PNG = ROOT / "docs" / "pixels_learning_curve.png"
 # name -> (what the preset's config changes, as `dijit train --set` would): the preset without one
 # of its choices, trained on seed 0
 ABLATIONS = {
-    # the previous preset, as run: `--set ppo.batch_size=256 --set checkpoint_freq=0`
+    # the preset before this one: `--set ppo.batch_size=64`
+    "batch_64": {"ppo": {"batch_size": 64}},
+    # the one before that, as run: `--set ppo.batch_size=256 --set checkpoint_freq=0`
     "batch_256": {"ppo": {"batch_size": 256}, "checkpoint_freq": 0},
 }
-ABLATION_LABELS = {"batch_256": "minibatches of 256 (the previous preset)"}
+ABLATION_LABELS = {"batch_64": "minibatches of 64", "batch_256": "minibatches of 256 (the first preset)"}
 
 
 def pixels_config(seed: int = 0, changes: dict | None = None, builds: str = "single"):
