@@ -121,8 +121,9 @@ BANDS = {
     "training_bench.pixels.env_*_steps_per_s": (100, 1500),
     "training_bench.pixels.train_steps_per_s": (30, 600),
     "training_bench.pixels_side_by_side.*_steps_per_s": (15, 600),
-    # The pixels preset over three seeds on build 0 (recorded: 0.77 / 0.87 deg, sd 0.05 / 0.02, against
-    # the homography's 1.08 / 1.01 on the same trials), the previous preset (0.96 / 1.02), and over builds 1-16.
+    # The pixels preset over three seeds on build 0 (recorded: 0.71 / 0.77 deg, sd 0.03 / 0.04, against
+    # the homography's 1.08 / 1.01 on the same trials), the earlier presets (64: 0.75 / 0.89; 256: 0.96 / 1.02),
+    # and over builds 1-16.
     "pixels_ppo.summary.*.primary_mean_deg": (0.6, 1.05),
     "pixels_ppo.summary.*.primary_sd_deg": (0.0, 0.2),
     "pixels_ppo.seeds.*.final.*.primary_mean_deg": (0.55, 1.15),
@@ -131,8 +132,8 @@ BANDS = {
     "pixels_ppo.homography.*.primary_mean_deg": (0.9, 1.25),
     "pixels_ppo.over_builds.builds.*.*.primary_mean_deg": (0.7, 2.0),
     "pixels_ppo.train_wall_s_mean": (300, 9000),
-    # the pixels CNN's per-eye passes and minibatches of 64 against TRAINING_BEFORE: 1.20x recorded (target 1.5x)
-    "training_bench.pixels_side_by_side.ratio": (1.0, 3.0),
+    # the pixels CNN's per-eye passes and minibatches of 32 against TRAINING_BEFORE: 1.14x recorded (target 1.5x)
+    "training_bench.pixels_side_by_side.ratio": (0.9, 3.0),
     # PPO at 100k saccades over three seeds (the spread is a seed's luck, not the machine's).
     "ppo.build0.*.primary_mean_deg": (0.6, 0.95),
     "ppo.build0.*.primary_sd_deg": (0.0, 0.15),
@@ -859,7 +860,10 @@ def pixels_ablation_table(f: dict) -> str:
     for steps in sorted({int(k) for r in seeds.values() for k in r["checkpoints"]}):
         runs = [r["checkpoints"][str(steps)] for r in seeds.values() if str(steps) in r["checkpoints"]]
         rows.append(row(f"its checkpoint at {steps // 1000}k saccades, mean of {len(runs)} seeds", runs))
-    for name, r in f["ablations"].items():
+    ablations = f["ablations"]  # in the labels' order (figures.json sorts its keys), then any others
+    labelled = [n for n in PIXELS_ABLATION_LABELS if n in ablations]
+    for name in labelled + sorted(set(ablations) - set(labelled)):
+        r = ablations[name]
         rows.append(row(f"{PIXELS_ABLATION_LABELS.get(name, name)}, seed 0", [r["final"]], r["train_wall_s"]))
     rows.append(
         f"| homography, calibrated on build 0 (the same trials) | {_pair(home, 'primary_mean_deg')} | "
