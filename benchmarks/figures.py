@@ -62,6 +62,7 @@ sys.path.insert(0, str(HERE))  # the other benchmark scripts, importable by name
 from agent_runs import protocol_score  # noqa: E402
 from machine_info import machine_info  # noqa: E402
 from pixels_agents import ABLATION_LABELS as PIXELS_ABLATION_LABELS  # noqa: E402
+from pixels_agents import ablation_order as pixels_ablation_order  # noqa: E402
 from pixels_agents import pixels_ppo  # noqa: E402
 from task_agents import tasks_ppo  # noqa: E402
 
@@ -860,10 +861,8 @@ def pixels_ablation_table(f: dict) -> str:
     for steps in sorted({int(k) for r in seeds.values() for k in r["checkpoints"]}):
         runs = [r["checkpoints"][str(steps)] for r in seeds.values() if str(steps) in r["checkpoints"]]
         rows.append(row(f"its checkpoint at {steps // 1000}k saccades, mean of {len(runs)} seeds", runs))
-    ablations = f["ablations"]  # in the labels' order (figures.json sorts its keys), then any others
-    labelled = [n for n in PIXELS_ABLATION_LABELS if n in ablations]
-    for name in labelled + sorted(set(ablations) - set(labelled)):
-        r = ablations[name]
+    for name in pixels_ablation_order(f["ablations"]):
+        r = f["ablations"][name]
         rows.append(row(f"{PIXELS_ABLATION_LABELS.get(name, name)}, seed 0", [r["final"]], r["train_wall_s"]))
     rows.append(
         f"| homography, calibrated on build 0 (the same trials) | {_pair(home, 'primary_mean_deg')} | "

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import statistics
 import sys
 from pathlib import Path
@@ -38,6 +39,12 @@ ABLATIONS = {
     "batch_256": {"ppo": {"batch_size": 256}, "checkpoint_freq": 0},
 }
 ABLATION_LABELS = {"batch_64": "minibatches of 64", "batch_256": "minibatches of 256 (the first preset)"}
+
+
+def ablation_order(ablations: dict) -> list[str]:
+    """The ablations' names in ABLATION_LABELS' order (figures.json sorts its keys), then any others."""
+    labelled = [n for n in ABLATION_LABELS if n in ablations]
+    return labelled + sorted(set(ablations) - set(labelled))
 
 
 def pixels_config(seed: int = 0, changes: dict | None = None, builds: str = "single"):
@@ -130,24 +137,28 @@ def draw_curves(result: dict, path: Path | None = None) -> Path:
     def both(scores: dict) -> float:
         return statistics.fmean(scores[cam]["primary_mean_deg"] for cam in EYES)
 
+    def scored(r: dict) -> tuple:
+        """(saccades, error) at the run's checkpoints and at its end."""
+        points = sorted((int(k), both(v)) for k, v in r["checkpoints"].items()) + [(r["timesteps"], both(r["final"]))]
+        return tuple(zip(*points, strict=True))
+
     plt = pyplot()
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True)
     for seed, r in result["seeds"].items():
-        points = sorted((int(k), both(v)) for k, v in r["checkpoints"].items()) + [(r["timesteps"], both(r["final"]))]
-        xs, ys = zip(*points, strict=True)
-        left.plot(xs, ys, "o-", label=f"pixels PPO, seed {seed}")
+        left.plot(*scored(r), "o-", label=f"pixels PPO, seed {seed}")
         right.plot(r["training_curve"]["timesteps"], r["training_curve"]["reward_per_step"], label=f"seed {seed}")
-    for name, r in result["ablations"].items():
-        label = ABLATION_LABELS.get(name, name)
-        left.plot([r["timesteps"]], [both(r["final"])], "s", color="0.5", label=f"{label}, seed 0")
-        right.plot(
-            r["training_curve"]["timesteps"], r["training_curve"]["reward_per_step"], color="0.5", ls=":", label=label
-        )
+    # each ablation in its own grey, marker and dash, so that they stay apart from each other
+    styles = itertools.cycle(zip(("0.35", "0.6", "0.8"), "s^v", (":", "--", "-."), strict=True))
+    for name, (grey, marker, dash) in zip(ablation_order(result["ablations"]), styles):
+        r, label = result["ablations"][name], ABLATION_LABELS.get(name, name)
+        left.plot(*scored(r), marker=marker, ls=dash, color=grey, label=f"{label}, seed 0")
+        curve = r["training_curve"]
+        right.plot(curve["timesteps"], curve["reward_per_step"], color=grey, ls=dash, label=label)
     left.axhline(both(result["homography"]), color="k", ls="--", lw=1, label="homography (calibrated)")
     left.set_xlabel("training saccades")
     left.set_ylabel("mean primary error, both eyes (deg)")
     left.set_title("the paper's 175 trials, build 0")
-    left.legend(fontsize=7)
+    left.legend(fontsize=7, loc="lower left")
     right.set_xlabel("training saccades")
     right.set_ylabel("training reward per step (-deg)")
     right.set_title("training episodes (with exploration noise)")
