@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+HELD_OUT_BUILDS = (100, 101, 102)  # builds no benchmark trains on: outside the distribution's 1-16
+
 
 def trained_run(config, run_dir: Path) -> dict:
     """Train `config` into `run_dir`, or reuse a finished run there of the same config on this twin

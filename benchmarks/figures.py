@@ -13,8 +13,8 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
   with one thing changed (its IMUs' white noise raised a hundredfold, its IMUs hidden), scored on
   build 0 as the ppo section scores it.
 - pixels_ppo: the image-only agent (`benchmarks/pixels_agents.py`): the pixels preset trained on
-  build 0 for three seeds (scored at 50k and 100k saccades) and with minibatches of 256 (the
-  previous preset), beside the homography on the same trials; and trained over builds 1-16,
+  build 0 for three seeds (scored at 50k and 100k saccades) and with the earlier presets'
+  minibatches (64, 256), beside the homography on the same trials; and trained over builds 1-16,
   scored on the held-out builds; draws docs/pixels_learning_curve.png.
 - tasks_ppo: each task's PPO preset (pursuit, stabilize, search; `benchmarks/task_agents.py`)
   trained on build 0 and scored, with its checkpoints, beside the task's baseline on the same 20
@@ -59,7 +59,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))  # the other benchmark scripts, importable by name
 
-from agent_runs import protocol_score  # noqa: E402
+from agent_runs import HELD_OUT_BUILDS, protocol_score  # noqa: E402
 from machine_info import machine_info  # noqa: E402
 from pixels_agents import ABLATION_LABELS as PIXELS_ABLATION_LABELS  # noqa: E402
 from pixels_agents import ablation_order as pixels_ablation_order  # noqa: E402
@@ -71,7 +71,6 @@ from dijit_gym import TWIN_VERSION  # noqa: E402
 ROOT = HERE.parent
 DEFAULT_OUT = HERE / "results" / "figures.json"
 CONTROLLER_BUILDS = (0, 1, 2, 100, 101, 102)
-HELD_OUT_BUILDS = (100, 101, 102)
 PPO_SEEDS = (0, 1, 2)
 PPO_TIMESTEPS = 100_000  # the demo's budget (agents/demo.py)
 EYES = ("left", "right")
@@ -835,7 +834,7 @@ def pixels_rows(f: dict) -> list[str]:
 
 
 def pixels_ablation_table(f: dict) -> str:
-    """The pixels preset against itself without one choice, beside the homography on the same trials."""
+    """The pixels preset over seeds and at its checkpoints, its ablations, and the homography on the same trials."""
     home = f["homography"]
 
     def mean_of(runs: list, stage: str) -> dict:

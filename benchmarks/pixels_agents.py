@@ -21,11 +21,17 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the other benchmark scripts, importable by name
 
-from agent_runs import checkpoint_runs, monitor_curve, protocol_score, trained_run, write_json  # noqa: E402  (benchmarks/agent_runs.py)
+from agent_runs import (  # noqa: E402  (benchmarks/agent_runs.py)
+    HELD_OUT_BUILDS,
+    checkpoint_runs,
+    monitor_curve,
+    protocol_score,
+    trained_run,
+    write_json,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 SEEDS = (0, 1, 2)
-HELD_OUT_BUILDS = (100, 101, 102)  # as figures.py's: outside the distribution's builds 1-16
 CHECKPOINT_FREQ = 50_000
 TRIALS = (91, 84)  # the paper's protocol: from home, from the previous fixation
 EYES = ("left", "right")

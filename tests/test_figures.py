@@ -73,8 +73,8 @@ def test_unknown_sections_are_refused():
 @pytest.mark.timeout(1800)
 @pytest.mark.parametrize(
     "section",
-    # tasks_ppo trains three agents of 0.3-1M steps (about 2 h on 2 cores), pixels_ppo five pixels
-    # agents of 100k saccades (about 3 h)
+    # tasks_ppo trains three agents of 0.3-1M steps (about 2 h on 2 cores), pixels_ppo six pixels
+    # agents of 100k saccades (about 3-4 h)
     [
         pytest.param(s, marks=pytest.mark.timeout(14400)) if s in ("tasks_ppo", "pixels_ppo") else s
         for s in figures.SECTIONS

@@ -24,6 +24,13 @@ def test_the_config_is_the_presets_with_the_seed_checkpoints_and_changes():
     assert config.total_timesteps == preset.total_timesteps
 
 
+def test_ablations_come_in_the_labels_order_then_the_others_sorted():
+    labelled = list(pixels_agents.ABLATION_LABELS)
+    recorded = dict.fromkeys(["zeta", *sorted(labelled), "alpha"])  # as figures.json sorts them, and two new
+    assert pixels_agents.ablation_order(recorded) == [*labelled, "alpha", "zeta"]
+    assert pixels_agents.ablation_order({labelled[-1]: 1}) == [labelled[-1]]
+
+
 def test_the_summary_is_over_seeds_and_against_the_homography():
     def run(left, right):
         return {
