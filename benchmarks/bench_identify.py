@@ -7,10 +7,14 @@ too), per camera the reprojection RMS of the identified build beside the floor (
 with the board pose and the servos' landing offsets refitted as `identify` fits them, on the same
 observations; target: within 1.2x) and the design build's, and
 the share of observed parameters within one and within three reported standard errors of the
-true ones (target: at least 90 % within their standard errors).
+true ones (target: at least 90 % within their standard errors). With `--landing-approach DEG` the
+sweep captures every view a second time after a longer approach and the servos' landing tables are
+fitted too: per swept servo, the fitted overshoot share at the stops against the true one
+(correlation, RMS error beside the true spread) and the track error at the stops (each less its
+mean over the stops, which the horn offsets share).
 
 Run: `MUJOCO_GL=egl .venv/bin/python benchmarks/bench_identify.py [--seeds 1 2 3] [--size 640 432]
-[--out results/identify.json]`.
+[--landing-approach 10] [--out results/identify.json]`.
 """
 
 from __future__ import annotations
@@ -28,8 +32,31 @@ TARGET_WALL_S = 60.0
 TARGET_RMS_RATIO = 1.2
 
 
-def run_one(seed: int, size: tuple[int, int]) -> dict:
-    from baselines.homography.calibration import calibrate
+def landing_table_errors(true, identified) -> dict:
+    """Per fitted landing table (motor name): the fitted against the true share and track error at
+    the stops."""
+    from dijit_gym.head import MOTORS
+    from dijit_gym.sim.servo import TRACK_GRID_DEG
+
+    scale, track = true.overshoot_scale(), np.degrees(true.track_error_rad())
+    out = {}
+    for m, stops, factor, fitted_track in identified.landing_tables:
+        at = np.searchsorted(TRACK_GRID_DEG, stops)
+        share, fitted = true.overshoot[m] * scale[m, at], identified.overshoot[m] * np.asarray(factor)
+        e_true, e_fit = track[m, at] - track[m, at].mean(), np.asarray(fitted_track) - np.mean(fitted_track)
+        out[MOTORS[m].name] = {
+            "stops": len(stops),
+            "share_corr": round(float(np.corrcoef(share, fitted)[0, 1]), 3) if np.std(share) > 0 else None,
+            "share_rms_error": round(float(np.sqrt(np.mean((fitted - share) ** 2))), 4),
+            "share_sd_true": round(float(np.std(share)), 4),
+            "track_rms_error_deg": round(float(np.sqrt(np.mean((e_fit - e_true) ** 2))), 3),
+            "track_sd_true_deg": round(float(np.std(e_true)), 3),
+        }
+    return out
+
+
+def run_one(seed: int, size: tuple[int, int], landing_approach: int = 0) -> dict:
+    from baselines.homography.calibration import CalibrationConfig, calibrate
     from dijit_gym.identify.fit import identify, reprojection_rms
     from dijit_gym.identify.parameters import PARAMETERS, to_vector
     from dijit_gym.sim import BuildParams, SimHead
@@ -37,7 +64,7 @@ def run_one(seed: int, size: tuple[int, int]) -> dict:
     true = BuildParams.from_seed(seed)
     with SimHead(true, image_size=size) as head:
         t0 = time.perf_counter()
-        cal = calibrate(head, progress=False)
+        cal = calibrate(head, CalibrationConfig(landing_approach_deg=landing_approach), progress=False)
         calibrate_s = time.perf_counter() - t0
     cpu0 = time.process_time()
     result = identify(cal.observations, size, progress=False)
@@ -60,6 +87,8 @@ def run_one(seed: int, size: tuple[int, int]) -> dict:
         "within_1_se": round(float(np.mean(z < 1)), 3),
         "within_3_se": round(float(np.mean(z < 3)), 3),
         "not_observed": [p.name for p in result.parameters if not p.observed],
+        "landing_approach_deg": landing_approach,
+        "landing_tables": landing_table_errors(true, result.build),
     }
 
 
@@ -67,9 +96,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--size", type=int, nargs=2, default=(640, 432), metavar=("W", "H"))
+    parser.add_argument("--landing-approach", type=int, default=0, metavar="DEG", help="second approach (0: none)")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
-    rows = [run_one(seed, tuple(args.size)) for seed in args.seeds]
+    rows = [run_one(seed, tuple(args.size), args.landing_approach) for seed in args.seeds]
     emit(
         {
             "benchmark": "identify",

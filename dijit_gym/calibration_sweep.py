@@ -3,8 +3,9 @@
 Per view, in the order the views were taken: the integer motor values commanded, and per camera
 the ChArUco corners detected (ids and pixel positions, OpenCV's convention: pixel centres at
 integers) and the IMU reading. Per sweep: how far below in pan and tilt each view was approached
-from (the servos' play leaves every view on that side), and the board's pose where the head knows
-it (a simulated head does; a real head leaves it None).
+from (the servos' play leaves every view on that side; a view captured a second time after a
+longer approach records its own), and the board's pose where the head knows it (a simulated head
+does; a real head leaves it None).
 
 The board pose is that of OpenCV's ChArUco object frame (`dijit_gym.markers.board_corners_local`:
 origin at the printed board's top-left corner, x to its right, y down it, z into it)
@@ -48,12 +49,18 @@ class SweepView:
 
     motors: np.ndarray  # (9,) int, MOTORS order
     cameras: dict  # camera name -> CameraView
+    approach_deg: int | None = None  # approached from this far below (None: as the sweep's views)
 
     def __post_init__(self):
         motors = np.asarray(self.motors)
         if motors.shape != (N_MOTORS,) or not np.array_equal(motors, np.rint(motors)):
             raise ValueError(f"a view's motor values must be {N_MOTORS} integers, got {self.motors!r}")
         object.__setattr__(self, "motors", motors.astype(np.int64))
+        if self.approach_deg is not None:
+            a = self.approach_deg
+            if isinstance(a, bool) or not (isinstance(a, int | np.integer) and 0 <= a <= 90):
+                raise ValueError(f"a view's approach_deg must be None or an integer in [0, 90], got {a!r}")
+            object.__setattr__(self, "approach_deg", int(a))
         for cam in self.cameras:
             check_camera(cam)
 
@@ -82,6 +89,10 @@ class SweepObservations:
     approach_deg: int  # each view approached from this far below in pan and tilt (0: from the last view)
     board_pose: BoardPose | None = None  # where known (a simulated head)
 
+    def approach_of(self, view: SweepView) -> int:
+        """How far below `view` was approached from: its own approach, else the sweep's."""
+        return self.approach_deg if view.approach_deg is None else view.approach_deg
+
     def __post_init__(self):
         object.__setattr__(self, "views", tuple(self.views))
         object.__setattr__(self, "approach_deg", int(self.approach_deg))
@@ -101,6 +112,7 @@ class SweepObservations:
             "views": [
                 {
                     "motors": view.motors.tolist(),
+                    **({} if view.approach_deg is None else {"approach_deg": view.approach_deg}),
                     "cameras": {
                         cam: {
                             "ids": c.corner_ids.tolist(),
@@ -129,6 +141,7 @@ class SweepObservations:
                         )
                         for cam, c in v["cameras"].items()
                     },
+                    approach_deg=v.get("approach_deg"),
                 )
                 for v in d["views"]
             ),

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from baselines.homography.calibration_file import (
-    FORMAT_VERSION,
+    READABLE_VERSIONS,
     CalibrationFileError,
     CalibrationMismatchError,
     default_calibration_path,
@@ -55,7 +55,7 @@ def test_damaged_files_are_refused(tmp_path, calibration):
     with pytest.raises(CalibrationFileError, match="checksum"):
         load_calibration(path)
     doc = json.loads(text)
-    doc["format_version"] = FORMAT_VERSION + 1
+    doc["format_version"] = max(READABLE_VERSIONS) + 1
     path.write_text(json.dumps(doc))
     with pytest.raises(CalibrationFileError, match="format version"):
         load_calibration(path)

@@ -60,6 +60,10 @@ class CalibrationConfig:
     # Approach every view from this many degrees below in pan and tilt (0: straight from the last
     # view), so backlash and deadband leave every view on the same side of its play.
     approach_deg: int = 3
+    # Capture every view a second time, approached from this many degrees below (0: not): the two
+    # landings show how far each servo lands short for a longer move at each stop, which
+    # `dijit identify` turns into the unit's own landing tables (the homography uses the first).
+    landing_approach_deg: int = 0
 
     def __post_init__(self):
         if not (isinstance(self.step_deg, int | np.integer) and self.step_deg >= 1):
@@ -78,6 +82,14 @@ class CalibrationConfig:
                     )
         if not (isinstance(self.approach_deg, int | np.integer) and 0 <= self.approach_deg <= 10):
             raise ValueError(f"approach_deg must be an integer in [0, 10], got {self.approach_deg!r}")
+        second = self.landing_approach_deg
+        if not (isinstance(second, int | np.integer) and (second == 0 or self.approach_deg < second <= 10)):
+            raise ValueError(
+                f"landing_approach_deg must be 0 (off) or an integer above approach_deg ({self.approach_deg}) "
+                f"and at most 10, got {second!r}"
+            )
+        if second and not self.approach_deg:
+            raise ValueError("landing_approach_deg needs approach_deg of at least 1 (both approaches from below)")
         if self.min_corners < 4:
             raise ValueError(f"min_corners must be at least 4 (a homography needs 4), got {self.min_corners}")
 
@@ -93,10 +105,10 @@ def _axis_nodes(lo: int, hi: int, step: int) -> np.ndarray:
     return np.asarray(nodes, dtype=np.int64)
 
 
-def _approach_offset(config: CalibrationConfig) -> np.ndarray:
+def _approach_offset(config: CalibrationConfig, deg: int | None = None) -> np.ndarray:
     offset = np.zeros_like(MOTOR_HOME)
     for cam in config.cameras:
-        offset[list(PAN_TILT[cam])] = config.approach_deg
+        offset[list(PAN_TILT[cam])] = config.approach_deg if deg is None else deg
     return offset
 
 
@@ -175,13 +187,14 @@ def _process_view(
 # ---- the sweep ---------------------------------------------------------------------------------
 
 
-def _image_name(image_dir, pan: int, tilt: int) -> str | None:
+def _image_name(image_dir, pan: int, tilt: int, approach: int | None = None) -> str | None:
     if image_dir is None:
         return None
     from pathlib import Path
 
     Path(image_dir).mkdir(parents=True, exist_ok=True)
-    return str(Path(image_dir) / f"{{camera}}_p{int(pan):+03d}_t{int(tilt):+03d}.png")
+    second = "" if approach is None else f"_a{int(approach)}"  # the second landing's capture
+    return str(Path(image_dir) / f"{{camera}}_p{int(pan):+03d}_t{int(tilt):+03d}{second}.png")
 
 
 def _wait_for_board(head: Head, config: CalibrationConfig, board: BoardSpec, wait_s: float) -> None:
@@ -249,7 +262,8 @@ def calibrate(
     rms = {cam: np.full((n, m), np.nan) for cam in config.cameras}
     imu = {cam: np.full((n, m, 3), np.nan) for cam in config.cameras}
     why = {}
-    views = []  # per view in the order taken: (motor values, per camera IMU reading)
+    views = []  # per view in the order taken: (motor values, per camera IMU reading, approach or None)
+    approaches = [None] + ([config.landing_approach_deg] if config.landing_approach_deg else [])
     command = MOTOR_HOME.copy()
     if scene is not None:
         scene.show_board(True)
@@ -259,34 +273,39 @@ def calibrate(
         if show_board and scene is None:
             _wait_for_board(head, config, board, board_wait_s)
         pending = []
-        bar = tqdm(total=n * m, desc=f"calibrating {head.build_id}", unit="view", disable=not progress)
+        total = n * m * len(approaches)
+        bar = tqdm(total=total, desc=f"calibrating {head.build_id}", unit="view", disable=not progress)
         with bar:
             for i, j in sweep_order(n, m):
                 for cam in config.cameras:
                     ip, it = PAN_TILT[cam]
                     command[ip], command[it] = pan_nodes[i], tilt_nodes[j]
-                if config.approach_deg:
-                    head.move(np.clip(command - _approach_offset(config), MOTOR_LO, MOTOR_HI))
-                state = head.move(command)
-                for e, cam in enumerate(CAMERAS):
-                    if cam in config.cameras:
-                        imu[cam][i, j] = state.imu_euler_deg[e]
-                views.append((command.copy(), state.imu_euler_deg.copy()))
-                images = head.capture()
-                fut = pool.submit(
-                    _process_view,
-                    images,
-                    config.cameras,
-                    board,
-                    config.min_corners,
-                    config.max_rms_px,
-                    _image_name(image_dir, pan_nodes[i], tilt_nodes[j]),
-                )
-                fut.add_done_callback(lambda _f: bar.update(1))
-                pending.append(((i, j), fut))
+                for approach in approaches:
+                    if config.approach_deg:
+                        head.move(np.clip(command - _approach_offset(config, approach), MOTOR_LO, MOTOR_HI))
+                    state = head.move(command)
+                    if approach is None:
+                        for e, cam in enumerate(CAMERAS):
+                            if cam in config.cameras:
+                                imu[cam][i, j] = state.imu_euler_deg[e]
+                    views.append((command.copy(), state.imu_euler_deg.copy(), approach))
+                    images = head.capture()
+                    fut = pool.submit(
+                        _process_view,
+                        images,
+                        config.cameras,
+                        board,
+                        config.min_corners,
+                        config.max_rms_px,
+                        _image_name(image_dir, pan_nodes[i], tilt_nodes[j], approach),
+                    )
+                    fut.add_done_callback(lambda _f: bar.update(1))
+                    pending.append(((i, j, approach), fut))
             detected = []
-            for (i, j), fut in pending:
+            for (i, j, approach), fut in pending:
                 detected.append(fut.result())
+                if approach is not None:
+                    continue  # the second landing: raw observations only
                 for cam, (gk, r, nc, reason, _, _) in detected[-1].items():
                     n_corners[cam][i, j], rms[cam][i, j] = nc, r
                     if gk is not None:
@@ -324,8 +343,9 @@ def calibrate(
             SweepView(
                 motors,
                 {cam: CameraView(found[cam][4], found[cam][5], imu_deg[CAMERAS.index(cam)]) for cam in config.cameras},
+                approach_deg=approach,
             )
-            for (motors, imu_deg), found in zip(views, detected)
+            for (motors, imu_deg, approach), found in zip(views, detected)
         ),
         approach_deg=config.approach_deg,
         board_pose=board_pose,

@@ -17,6 +17,8 @@ residual and the IMU Euler angles the paper records; not the images themselves. 
 also keeps the raw observations (`dijit_gym.calibration_sweep.SweepObservations`: per view the
 motor values, per camera the detected corner ids and pixels and the IMU reading; the board pose
 where known), from which `dijit identify` fits the build. Version 1 files still load, without them.
+Version 3 is version 2 whose views may carry their own approach (`dijit calibrate
+--landing-approach`: every view captured a second time after a longer approach).
 """
 
 from __future__ import annotations
@@ -35,8 +37,11 @@ from dijit_gym.calibration_sweep import SweepObservations
 from dijit_gym.checked_json import checksum, read_checked_json
 
 FORMAT_NAME = "dijit-gym/homography-calibration"
-FORMAT_VERSION = 2  # what is written
-READABLE_VERSIONS = (1, 2)  # 1: without the raw observations
+FORMAT_VERSION = 2  # what is written for a sweep with one approach
+# 1: without the raw observations; 3: views with their own approach (a sweep with a second one), so
+# that a reader that knows only version 2 refuses them rather than take every view for the first
+READABLE_VERSIONS = (1, 2, 3)
+TWO_APPROACH_VERSION = 3
 
 
 class CalibrationFileError(ValueError):
@@ -231,6 +236,12 @@ def calibration_from_dict(d: dict) -> Calibration:
     )
 
 
+def format_version_of(cal: Calibration) -> int:
+    """The format version `cal` is written in: 3 when a view carries its own approach, else 2."""
+    views = cal.observations.views if cal.observations is not None else ()
+    return TWO_APPROACH_VERSION if any(v.approach_deg is not None for v in views) else FORMAT_VERSION
+
+
 def save_calibration(cal: Calibration, path: str | os.PathLike) -> Path:
     """Write atomically: a reader sees the old file or the new one, never half of one."""
     path = Path(path)
@@ -238,7 +249,7 @@ def save_calibration(cal: Calibration, path: str | os.PathLike) -> Path:
     payload = calibration_to_dict(cal)
     doc = {
         "format": FORMAT_NAME,
-        "format_version": FORMAT_VERSION,
+        "format_version": format_version_of(cal),
         "sha256": checksum(payload),
         "calibration": payload,
     }

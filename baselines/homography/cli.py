@@ -53,6 +53,15 @@ def register(subparsers) -> None:
         help=f"tilt motor values to cover (default {defaults.TILT_RANGE[0]} {defaults.TILT_RANGE[1]})",
     )
     p.add_argument(
+        "--landing-approach",
+        type=int,
+        default=0,
+        metavar="DEG",
+        help="also capture every view after a longer approach from DEG below (4-10; doubles the "
+        "sweep), so that `dijit identify` can fit how far each servo lands short at each stop "
+        "(default 0: one approach, 3 deg)",
+    )
+    p.add_argument(
         "--board-wait-s",
         type=positive_seconds,
         default=60.0,
@@ -87,7 +96,10 @@ def run(args) -> int:
     from dijit_gym.sim import twin_version_of
 
     config = CalibrationConfig(
-        step_deg=args.step_deg, pan_range=tuple(args.pan_range), tilt_range=tuple(args.tilt_range)
+        step_deg=args.step_deg,
+        pan_range=tuple(args.pan_range),
+        tilt_range=tuple(args.tilt_range),
+        landing_approach_deg=args.landing_approach,
     )
     env_kw = hardware_env_kwargs(args)
     if args.out is not None:

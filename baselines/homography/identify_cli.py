@@ -9,12 +9,24 @@ from __future__ import annotations
 
 import dataclasses
 
+from dijit_gym.head import MOTORS
+
 NOT_FITTED = (
     "servo deadband, play, repeatability and load effects (a one-sided static sweep cannot tell them "
     "from the horn offsets; where each servo lands at each of the sweep's stops is fitted as a nuisance, "
     "not kept) and the neck (at home throughout the sweep): design values; the twin's IMUs therefore read "
     "the design neck's head pose, so train this unit's agents with --no-imu (docs/your_head.md)"
 )
+NOT_FITTED_WITH_TABLES = (
+    "servo deadband, play, repeatability, breakaway and preload (both approaches come from below) and "
+    "the neck (at home throughout the sweep): design values; each swept servo's overshoot share and "
+    "potentiometer track error at the sweep's stops are the unit's (landing tables); the twin's IMUs read "
+    "the design neck's head pose, so train this unit's agents with --no-imu (docs/your_head.md)"
+)
+
+
+def not_fitted(build) -> str:
+    return NOT_FITTED_WITH_TABLES if build.landing_tables else NOT_FITTED
 
 
 def register(subparsers) -> None:
@@ -48,7 +60,10 @@ def report(result, calibration) -> dict:
             "rotation": result.board_pose.rotation.tolist(),
             "origin": result.board_pose.origin.tolist(),
         },
-        "not_fitted": NOT_FITTED,
+        "landing_tables": [
+            {"motor": MOTORS[m].name, "stops": len(stops)} for m, stops, _, _ in result.build.landing_tables
+        ],
+        "not_fitted": not_fitted(result.build),
     }
 
 
@@ -85,6 +100,11 @@ def run(args) -> int:
     hidden = [p.name for p in result.parameters if not p.observed]
     if hidden:
         print(f"  not observed by this sweep, kept at design: {', '.join(hidden)}")
-    print(f"  not fitted: {NOT_FITTED}")
+    if result.build.landing_tables:
+        fitted = ", ".join(f"{MOTORS[m].name} ({len(stops)} stops)" for m, stops, _, _ in result.build.landing_tables)
+        print(f"  servo landing tables (overshoot share and track error at each stop): {fitted}")
+    else:
+        print("  servo landing tables: not fitted (one approach per view; `dijit calibrate --landing-approach 10`)")
+    print(f"  not fitted: {not_fitted(result.build)}")
     print(f"wrote {out}")
     return 0

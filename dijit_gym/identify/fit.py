@@ -9,8 +9,12 @@ where each servo lands at each of the sweep's stops beside where the design serv
 offset per camera, swept motor and motor value, with a zero-mean prior as wide as drawn units'
 servos differ from the design's there (a potentiometer's track error, the overshoot's share along
 the travel: per unit, per stop, so the design servos cannot follow them, and fitted geometry would
-absorb them as a bias). The build keeps the design servos: an offset is known at the sweep's stops
-for the sweep's approach moves only.
+absorb them as a bias). From a one-sided sweep the build keeps the design servos: an offset is known
+at the sweep's stops for the sweep's approach moves only. A sweep that reaches every stop twice,
+after a short and a long approach (`CalibrationConfig.landing_approach_deg`), has offsets for both
+move sizes (one landing group per approach), and two move sizes tell the servo's overshoot share at
+each stop from its track error there (`landing_tables`): the build then carries them as the unit's
+own landing tables (`BuildParams.landing_tables`).
 
 Steps (`scipy.optimize.least_squares`, trust-region reflective; forward-difference Jacobian
 that follows the model's structure; each parameter in units of its manufacturing spread): the
@@ -33,15 +37,16 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 
-from dijit_gym.calibration_sweep import BoardPose, SweepObservations
+from dijit_gym.calibration_sweep import BoardPose, SweepObservations, SweepView
 from dijit_gym.head import CAMERAS, MOTOR_HI, MOTOR_LO, PAN_TILT
 from dijit_gym.identify.parameters import PARAMETERS, SERVO_FIELDS, camera_of, design_build, from_vector, to_vector
 from dijit_gym.markers import BOARD, BoardSpec, board_corners_local
-from dijit_gym.sim.build import BuildParams
+from dijit_gym.sim.build import LANDING_FACTOR_RANGE, LANDING_TRACK_MAX_DEG, BuildParams
 from dijit_gym.sim.eye_geometry import CameraPoses, eye_intrinsics
 
 MIN_VIEWS = 12  # per camera, with at least MIN_VIEW_CORNERS corners: a tenth of the 130 of a default sweep
@@ -113,13 +118,28 @@ def sweep_servo_outputs(observations: SweepObservations, servos: BuildParams) ->
     out = np.empty((len(observations.views), len(MOTOR_LO)))
     with SimHead(quiet, image_size=(16, 16), imu_noise=False, sensor_noise=False) as head:
         for k, view in enumerate(observations.views):
-            if observations.approach_deg:
-                approach = view.motors.copy()
-                approach[swept] -= observations.approach_deg
-                head.move(np.clip(approach, MOTOR_LO, MOTOR_HI))
+            if observations.approach_of(view):
+                head.move(approach_position(view, observations.approach_of(view), swept))
             head.move(view.motors)
             out[k] = head.ground_truth(cameras=False)["servo_output_deg"]
     return out
+
+
+def approach_position(view: SweepView, approach_deg: int, swept: list[int]) -> np.ndarray:
+    """Where the sweep moved the motors before `view`: `approach_deg` below in the swept motors."""
+    at = view.motors.copy()
+    at[swept] -= approach_deg
+    return np.clip(at, MOTOR_LO, MOTOR_HI)
+
+
+class LandingGroup(NamedTuple):
+    """The landing offsets of one camera's swept motor for the views of one approach."""
+
+    cam: str
+    motor: int
+    approach: int
+    index: np.ndarray  # per view, the index of its motor value in `values`, or -1 (another group's)
+    values: np.ndarray  # the motor values (stops) this group has an offset at
 
 
 class _Problem:
@@ -167,16 +187,19 @@ class _Problem:
                 ("tilt", lambda e, cam: motors[self.view[cam], PAN_TILT[cam][1]] + 500),
             )
         }
-        # Landing groups: (camera, motor index, per view the index of its motor value or -1, values).
+        # Landing groups: per camera, approach and swept motor, one offset per motor value.
+        approach = np.array([observations.approach_of(v) for v in observations.views])
         self.landing = []
         for cam in CAMERAS:
             seen = np.unique(self.view[cam])
-            for m in PAN_TILT[cam]:
-                values, inverse = np.unique(motors[seen, m], return_inverse=True)
-                index = np.full(views, -1, dtype=np.int64)
-                index[seen] = inverse
-                self.landing.append((cam, int(m), index, values))
-        self.n_landing = sum(len(g[3]) for g in self.landing)
+            for a in np.unique(approach[seen]):
+                group = seen[approach[seen] == a]
+                for m in PAN_TILT[cam]:
+                    values, inverse = np.unique(motors[group, m], return_inverse=True)
+                    index = np.full(views, -1, dtype=np.int64)
+                    index[group] = inverse
+                    self.landing.append(LandingGroup(cam, int(m), int(a), index, values))
+        self.n_landing = sum(len(g.values) for g in self.landing)
         n_proj = self.clusters["view"].size
         for name, labels in self.clusters.items():  # each prior residual is its own cluster
             self.clusters[name] = np.concatenate([labels, labels.max() + 1 + np.arange(self.n_landing)])
@@ -194,9 +217,10 @@ class _Problem:
         self.base, self.x0, self.pose0 = base, to_vector(base), pose0
         self.landing_sd = np.zeros(len(self.landing)) if landing_sd is None else np.asarray(landing_sd, dtype=float)
 
-    def landing_prior(self, per_stop_deg: np.ndarray) -> np.ndarray:
-        """Per landing group, its offsets' prior spread (deg) from the per-motor spread (9,)."""
-        return np.array([max(per_stop_deg[m], LANDING_MIN_SD_DEG) for _, m, _, _ in self.landing])
+    def landing_prior(self, per_stop_deg: dict) -> np.ndarray:
+        """Per landing group, its offsets' prior spread (deg) from the per-motor spread of its
+        approach (approach -> (9,))."""
+        return np.array([max(per_stop_deg[g.approach][g.motor], LANDING_MIN_SD_DEG) for g in self.landing])
 
     def mask(self, build: bool = False, board: bool = False, landing: bool = False) -> np.ndarray:
         """A boolean mask over z: the build's parameters, the board's, the landing offsets'."""
@@ -214,24 +238,27 @@ class _Problem:
     def landing_deg(self, z: np.ndarray) -> list[np.ndarray]:
         """Per landing group, the offset (deg) at each of its motor values."""
         zl, out, at = np.asarray(z)[self.landing0 :], [], 0
-        for (_, _, _, values), sd in zip(self.landing, self.landing_sd):
-            out.append(zl[at : at + len(values)] * sd)
-            at += len(values)
+        for g, sd in zip(self.landing, self.landing_sd):
+            out.append(zl[at : at + len(g.values)] * sd)
+            at += len(g.values)
         return out
 
     def landing_rms_deg(self, z: np.ndarray) -> dict:
         """camera -> {"pan", "tilt"}: the RMS (deg) of that servo's landing offsets over its stops."""
-        out = {cam: {} for cam in CAMERAS}
-        for (cam, m, _, _), offsets in zip(self.landing, self.landing_deg(z)):
-            out[cam][("pan", "tilt")[PAN_TILT[cam].index(m)]] = round(float(np.sqrt(np.mean(offsets**2))), 4)
-        return out
+        squares = {cam: {"pan": [], "tilt": []} for cam in CAMERAS}
+        for g, offsets in zip(self.landing, self.landing_deg(z)):
+            squares[g.cam][("pan", "tilt")[PAN_TILT[g.cam].index(g.motor)]].extend(offsets**2)
+        return {
+            cam: {axis: round(float(np.sqrt(np.mean(sq))), 4) for axis, sq in axes.items() if sq}
+            for cam, axes in squares.items()
+        }
 
     def servo(self, z: np.ndarray) -> np.ndarray:
         """(V, 9) servo outputs: the design servos' replay plus the landing offsets."""
         out = self.servo_out.copy()
-        for (_, m, index, _), offsets in zip(self.landing, self.landing_deg(z)):
-            seen = index >= 0
-            out[seen, m] += offsets[index[seen]]
+        for g, offsets in zip(self.landing, self.landing_deg(z)):
+            seen = g.index >= 0
+            out[seen, g.motor] += offsets[g.index[seen]]
         return out
 
     def _project(self, build: BuildParams, poses: dict, board_pose) -> np.ndarray:
@@ -316,7 +343,7 @@ class _Problem:
         """Fill the landing offsets' columns of `jac`: d residual / d servo output of the group's
         motor (one perturbation for all its views), split by motor value; and its prior row."""
         at = self.landing0
-        for (cam, m, index, values), sd in zip(self.landing, self.landing_sd):
+        for (cam, m, _, index, values), sd in zip(self.landing, self.landing_sd):
             cols = [at + k for k in range(len(values)) if at + k in col_of]
             if cols:
                 moved = servo.copy()
@@ -430,25 +457,33 @@ class _Covariance:
         return cov
 
 
-def _landing_spread_deg(observations: SweepObservations, base: BuildParams) -> tuple[np.ndarray, np.ndarray]:
+def _landing_spread_deg(observations: SweepObservations, base: BuildParams) -> tuple[np.ndarray, dict]:
     """Over the servos `BuildParams.from_seed` draws, how far they land from the design servos
     (`base`'s) on a spread of the sweep's views: per motor (9,) the RMS of a unit's mean offset (what
-    the horn offsets absorb), and the RMS of the offset at one stop beside that mean, the
-    potentiometer's track error included (the landing offsets' prior spread)."""
+    the horn offsets absorb), and per approach (approach -> (9,)) the RMS of the offset at one stop
+    beside that mean, the potentiometer's track error included (the landing offsets' prior spread)."""
     fields = [f for f in SERVO_FIELDS if f not in ("repeatability_deg", "track_sd_deg")]  # (replayed quiet)
-    views = observations.views[:: max(1, len(observations.views) // LANDING_VIEWS)]
+    approaches = sorted({observations.approach_of(v) for v in observations.views})
+    views = []
+    for a in approaches:  # LANDING_VIEWS of each approach, evenly spread
+        of_a = [v for v in observations.views if observations.approach_of(v) == a]
+        views.extend(of_a[:: max(1, len(of_a) // LANDING_VIEWS)])
+    approach = np.array([observations.approach_of(v) for v in views])
     some = dataclasses.replace(observations, views=views)
     design = sweep_servo_outputs(some, base)
-    means, per_stop, track = [], [], []
+    means, per_stop, track = [], {a: [] for a in approaches}, []
     for seed in range(1, LANDING_SAMPLES + 1):
         drawn = BuildParams.from_seed(10_000 + seed)
         servos = dataclasses.replace(base, **{f: getattr(drawn, f) for f in fields})
         offsets = sweep_servo_outputs(some, servos) - design
-        means.append(offsets.mean(axis=0))
-        per_stop.append(offsets - means[-1])
+        first = approach == observations.approach_deg
+        means.append(offsets[first if first.any() else slice(None)].mean(axis=0))
+        for a in approaches:
+            per_stop[a].append(offsets[approach == a] - means[-1])
         track.append(drawn.track_sd_deg)
     common = np.sqrt(np.mean(np.square(means), axis=0))
-    stop = np.sqrt(np.mean(np.square(np.concatenate(per_stop)), axis=0) + np.mean(np.square(track), axis=0))
+    tracks = np.mean(np.square(track), axis=0)
+    stop = {a: np.sqrt(np.mean(np.square(np.concatenate(d)), axis=0) + tracks) for a, d in per_stop.items()}
     return common, stop
 
 
@@ -525,6 +560,9 @@ def identify(
             se[i] = float(np.hypot(se[i], common[PAN_TILT[camera_of(i)][("pan", "tilt").index(motor)]]))
     build = problem.build(z, name=name)
     x = to_vector(build)
+    tables = landing_tables(problem.landing, problem.landing_deg(z), observations.approach_deg, base)
+    if tables:
+        build = dataclasses.replace(build, landing_tables=tables)
     estimates = tuple(
         ParameterEstimate(p.name, p.unit, float(problem.x0[i]), float(x[i]), float(se[i]), bool(free[i]))
         for i, p in enumerate(PARAMETERS)
@@ -540,6 +578,39 @@ def identify(
         landing_rms_deg=problem.landing_rms_deg(z),
         duration_s=time.perf_counter() - t0,
     )
+
+
+def landing_tables(groups, offsets_deg, first_approach: int, base: BuildParams) -> tuple:
+    """The unit's landing tables (`BuildParams.landing_tables`) from the landing offsets of a sweep
+    that reached each stop twice, after a short and a long approach (`first_approach` and another).
+
+    A servo's offset from the design servo (`base`'s) after a move of `d` degrees to stop `t` is
+    (s(t) - s0) d - e(t): its overshoot share s(t) against the design's s0, less its track error
+    e(t). Two move sizes give both: s(t) - s0 from the offsets' difference, e(t) from the first.
+    Motors reached from one approach only get no table (their landing stays the design's)."""
+    by_motor: dict = {}
+    for g, offsets in zip(groups, offsets_deg):
+        by_motor.setdefault(g.motor, {})[g.approach] = dict(zip(g.values.tolist(), offsets.tolist()))
+    out = []
+    for m, per in sorted(by_motor.items()):
+        longer = [a for a in per if a != first_approach]
+        share0 = base.overshoot[m]
+        if first_approach not in per or not longer or share0 == 0.0:
+            continue
+        near, far = per[first_approach], per[max(longer)]
+        stops, factors, tracks = [], [], []
+        for t in sorted(set(near) & set(far)):
+            d1 = t - max(t - first_approach, MOTOR_LO[m])  # the moves' sizes (clipped at the motor's end)
+            d2 = t - max(t - max(longer), MOTOR_LO[m])
+            if d2 == d1:
+                continue
+            dshare = (far[t] - near[t]) / (d2 - d1)
+            stops.append(int(t))
+            factors.append(float(np.clip((share0 + dshare) / share0, *LANDING_FACTOR_RANGE)))
+            tracks.append(float(np.clip(dshare * d1 - near[t], -LANDING_TRACK_MAX_DEG, LANDING_TRACK_MAX_DEG)))
+        if stops:
+            out.append((m, tuple(stops), tuple(factors), tuple(tracks)))
+    return tuple(out)
 
 
 def reprojection_rms(

@@ -7,7 +7,9 @@ cannot be assembled is drawn again); the parameters the sweep did not observe st
 (design) values, and so does the neck. The servos, which `dijit identify` does not fit, stay the
 design's, or with `servos=True` (`--servo-spread`) are drawn as `BuildParams.from_seed` draws a
 unit's (deadband, play, repeatability, load effects; the per-unit tables follow each draw's
-geometry), so that the agent does not learn the design servos' landing as the unit's. Parameters
+geometry), so that the agent does not learn the design servos' landing as the unit's; a servo
+whose landing `dijit identify` fitted (`BuildParams.landing_tables`, from a sweep with two
+approaches) keeps its table and the share that table is relative to. Parameters
 are drawn independently (the identification's correlations are not kept). Seeded: the same file,
 factor, servo choice and seed give the same build.
 """
@@ -75,5 +77,9 @@ def build_around(path: str | os.PathLike, factor: float, seed, servos: bool = Fa
         build = drawn
     if servos:
         unit = BuildParams.from_seed(int(rng.integers(1 << 31)))
-        build = dataclasses.replace(build, name=f"{build.name}-servos", **{f: getattr(unit, f) for f in SERVO_FIELDS})
+        drawn = {f: getattr(unit, f) for f in SERVO_FIELDS}
+        # A servo with the unit's own landing table keeps the share its table is relative to.
+        measured = {t[0] for t in build.landing_tables}
+        drawn["overshoot"] = tuple(build.overshoot[m] if m in measured else x for m, x in enumerate(unit.overshoot))
+        build = dataclasses.replace(build, name=f"{build.name}-servos", **drawn)
     return build

@@ -185,6 +185,9 @@ class BuildParams:
     track_sd_deg: tuple[float, ...] = (0.0,) * N_MOTORS  # potentiometer track error, 1 sigma per degree
     breakaway_deg: tuple[float, ...] = (0.0,) * N_MOTORS  # smallest change of target that starts a servo
     overshoot_cv: tuple[float, ...] = (0.0,) * N_MOTORS  # spread of the overshoot share along the travel
+    # Tables measured on one unit (`dijit identify` from a sweep with two approaches), replacing the
+    # drawn ones for their motors: (motor index, stops, overshoot factor, track error deg) entries.
+    landing_tables: tuple = ()
 
     def __post_init__(self):
         if set(self.eyes) != set(CAMERAS):
@@ -203,6 +206,7 @@ class BuildParams:
             if len(v) != N_MOTORS or not all(0.0 <= x <= 5.0 for x in v):
                 raise ValueError(f"{field} needs {N_MOTORS} values in [0, 5]{unit}, got {getattr(self, field)}")
             object.__setattr__(self, field, v)
+        object.__setattr__(self, "landing_tables", check_landing_tables(self.landing_tables))
 
     @property
     def is_ideal(self) -> bool:
@@ -218,7 +222,7 @@ class BuildParams:
         for eye in params["eyes"].values():
             if tuple(eye["distortion"]) == NO_DISTORTION:
                 del eye["distortion"]
-        for field in LOAD_EFFECT_RANGES:
+        for field in (*LOAD_EFFECT_RANGES, "landing_tables"):
             if not any(params[field]):
                 del params[field]
         canonical = json.dumps(_plain(params), sort_keys=True)
@@ -230,10 +234,17 @@ class BuildParams:
         where that is zero): one fixed draw per unit, from a digest of its linkages and optics, so
         variants of one unit that change only servo settings keep its potentiometers."""
         if not any(self.track_sd_deg):
-            return np.zeros((N_MOTORS, TRACK_GRID_DEG.size))
-        rng = np.random.default_rng(self._unit_digest("track"))
-        draw = rng.normal(0.0, 1.0, (N_MOTORS, TRACK_GRID_DEG.size))
-        return np.radians(draw * np.asarray(self.track_sd_deg)[:, None])
+            table = np.zeros((N_MOTORS, TRACK_GRID_DEG.size))
+        else:
+            rng = np.random.default_rng(self._unit_digest("track"))
+            draw = rng.normal(0.0, 1.0, (N_MOTORS, TRACK_GRID_DEG.size))
+            table = np.radians(draw * np.asarray(self.track_sd_deg)[:, None])
+        for motor, stops, _, track_deg in self.landing_tables:
+            # Measured at the stops; elsewhere their mean (the part common to every stop).
+            row = np.full(TRACK_GRID_DEG.size, float(np.mean(track_deg)))
+            row[np.searchsorted(TRACK_GRID_DEG, stops)] = track_deg
+            table[motor] = np.radians(row)
+        return table
 
     def overshoot_scale(self) -> np.ndarray:
         """(motors, len(TRACK_GRID_DEG)) factor on each motor's overshoot share at each degree it
@@ -242,14 +253,15 @@ class BuildParams:
         `overshoot_cv` is zero); one fixed draw per unit, from a digest of its linkages and optics."""
         scale = np.ones((N_MOTORS, TRACK_GRID_DEG.size))
         cv = np.asarray(self.overshoot_cv)
-        if not cv.any():
-            return scale
-        rng = np.random.default_rng(self._unit_digest("overshoot"))
-        knots = np.arange(TRACK_GRID_DEG[0], TRACK_GRID_DEG[-1] + OVERSHOOT_KNOT_DEG, OVERSHOOT_KNOT_DEG)
-        for i in np.flatnonzero(cv):
-            shape = 1.0 / cv[i] ** 2
-            draw = np.minimum(rng.gamma(shape, 1.0 / shape, knots.size), OVERSHOOT_FACTOR_MAX)
-            scale[i] = np.interp(TRACK_GRID_DEG, knots, draw)
+        if cv.any():
+            rng = np.random.default_rng(self._unit_digest("overshoot"))
+            knots = np.arange(TRACK_GRID_DEG[0], TRACK_GRID_DEG[-1] + OVERSHOOT_KNOT_DEG, OVERSHOOT_KNOT_DEG)
+            for i in np.flatnonzero(cv):
+                shape = 1.0 / cv[i] ** 2
+                draw = np.minimum(rng.gamma(shape, 1.0 / shape, knots.size), OVERSHOOT_FACTOR_MAX)
+                scale[i] = np.interp(TRACK_GRID_DEG, knots, draw)
+        for motor, stops, factor, _ in self.landing_tables:
+            scale[motor] = np.interp(TRACK_GRID_DEG, stops, factor)  # held beyond the end stops
         return scale
 
     def _unit_digest(self, salt: str) -> int:
@@ -336,6 +348,42 @@ def _tilted_axis(axis, rng: np.random.Generator) -> tuple[float, float, float]:
     a = np.asarray(axis, dtype=np.float64)
     a = a + np.radians(AXIS_TILT_SD_DEG) * rng.normal(0, 1, 3) * (1 - np.abs(a))
     return tuple(a / np.linalg.norm(a))
+
+
+LANDING_FACTOR_RANGE = (-5.0, 5.0)  # a measured overshoot factor beyond this is not a servo's
+LANDING_TRACK_MAX_DEG = 5.0
+
+
+def check_landing_tables(tables) -> tuple:
+    """`BuildParams.landing_tables` as plain tuples, or ValueError naming what is wrong. Each entry:
+    a motor index, its stops (increasing integer servo degrees within TRACK_GRID_DEG), the factor
+    on the motor's overshoot share at each stop (linear in between, held beyond the end stops) and
+    the potentiometer track error (deg) at each stop (elsewhere their mean)."""
+    out, motors = [], set()
+    for entry in tables:
+        try:
+            motor, stops, factor, track = entry
+            motor = int(motor)
+            stops = tuple(int(x) for x in stops)
+            factor, track = tuple(float(x) for x in factor), tuple(float(x) for x in track)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"a landing table is (motor, stops, factor, track_deg), got {entry!r}") from exc
+        lo, hi = int(TRACK_GRID_DEG[0]), int(TRACK_GRID_DEG[-1])
+        if not 0 <= motor < N_MOTORS or motor in motors:
+            raise ValueError(f"landing tables need distinct motor indices in [0, {N_MOTORS}), got {motor}")
+        if not stops or len(factor) != len(stops) or len(track) != len(stops):
+            raise ValueError(f"motor {motor}'s landing table needs one factor and one track error per stop")
+        if any(b <= a for a, b in zip(stops, stops[1:])) or stops[0] < lo or stops[-1] > hi:
+            raise ValueError(f"motor {motor}'s landing stops must increase within [{lo}, {hi}] deg, got {stops}")
+        f_lo, f_hi = LANDING_FACTOR_RANGE
+        if not all(f_lo <= x <= f_hi for x in factor) or not all(abs(x) <= LANDING_TRACK_MAX_DEG for x in track):
+            raise ValueError(
+                f"motor {motor}'s landing table: factors must lie in [{f_lo:g}, {f_hi:g}] and track errors "
+                f"within +/-{LANDING_TRACK_MAX_DEG:g} deg (finite)"
+            )
+        motors.add(motor)
+        out.append((motor, stops, factor, track))
+    return tuple(sorted(out))
 
 
 def _plain(obj):
