@@ -11,10 +11,12 @@ true ones (target: at least 90 % within their standard errors). With `--landing-
 sweep captures every view a second time after a longer approach and the servos' landing tables are
 fitted too: per swept servo, the fitted overshoot share at the stops against the true one
 (correlation, RMS error beside the true spread) and the track error at the stops (each less its
-mean over the stops, which the horn offsets share).
+mean over the stops, which the horn offsets share). With `--homography` the paper's controller is
+calibrated and scored (175 trials, seed 0, ArUco) on the identified build and on the true one
+(target: mean primary errors within 0.1 deg).
 
 Run: `MUJOCO_GL=egl .venv/bin/python benchmarks/bench_identify.py [--seeds 1 2 3] [--size 640 432]
-[--landing-approach 10] [--out results/identify.json]`.
+[--landing-approach 10] [--homography] [--out results/identify.json]`.
 """
 
 from __future__ import annotations
@@ -55,7 +57,30 @@ def landing_table_errors(true, identified) -> dict:
     return out
 
 
-def run_one(seed: int, size: tuple[int, int], landing_approach: int = 0) -> dict:
+def homography_means(build) -> dict:
+    """The homography's mean primary error per eye on `build`: calibrated afresh (the default
+    sweep), the paper's 175 trials, seed 0, no repeatability protocol."""
+    import tempfile
+
+    from dijit_gym.evaluation.evaluate import evaluate
+    from dijit_gym.evaluation.protocol import ProtocolConfig
+
+    before = os.environ.get("DIJIT_GYM_CACHE")
+    config = ProtocolConfig(repeat_positions=0, repeats=0)
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["DIJIT_GYM_CACHE"] = tmp  # a calibration of its own
+        try:
+            out_dir = os.path.join(tmp, "report")
+            report, _ = evaluate("homography", build=build, out_dir=out_dir, config=config, progress=False)
+        finally:
+            if before is None:
+                os.environ.pop("DIJIT_GYM_CACHE", None)
+            else:
+                os.environ["DIJIT_GYM_CACHE"] = before
+    return {cam: round(report["eyes"][cam]["primary"]["mean_deg"], 4) for cam in ("left", "right")}
+
+
+def run_one(seed: int, size: tuple[int, int], landing_approach: int = 0, homography: bool = False) -> dict:
     from baselines.homography.calibration import CalibrationConfig, calibrate
     from dijit_gym.identify.fit import identify, reprojection_rms
     from dijit_gym.identify.parameters import PARAMETERS, to_vector
@@ -73,7 +98,12 @@ def run_one(seed: int, size: tuple[int, int], landing_approach: int = 0) -> dict
     truth = dict(zip([p.name for p in PARAMETERS], to_vector(true)))
     observed = [p for p in result.parameters if p.observed]
     z = np.array([abs(p.value - truth[p.name]) / p.se for p in observed])
-    return {
+    row = {}
+    if homography:
+        on_twin, on_unit = homography_means(result.build), homography_means(true)
+        row["homography_mean_deg"] = {"identified": on_twin, "true": on_unit}
+        row["homography_gap_deg"] = {cam: round(on_twin[cam] - on_unit[cam], 4) for cam in on_unit}
+    return row | {
         "build_seed": seed,
         "calibrate_s": round(calibrate_s, 2),
         "identify_s": round(result.duration_s, 2),
@@ -97,15 +127,21 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--size", type=int, nargs=2, default=(640, 432), metavar=("W", "H"))
     parser.add_argument("--landing-approach", type=int, default=0, metavar="DEG", help="second approach (0: none)")
+    parser.add_argument("--homography", action="store_true", help="score the homography on both builds")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
-    rows = [run_one(seed, tuple(args.size), args.landing_approach) for seed in args.seeds]
+    rows = [run_one(seed, tuple(args.size), args.landing_approach, args.homography) for seed in args.seeds]
     emit(
         {
             "benchmark": "identify",
             "machine": machine_info(),
             "image_size": list(args.size),
-            "targets": {"identify_s": TARGET_WALL_S, "rms_over_floor": TARGET_RMS_RATIO, "within_1_se": 0.9},
+            "targets": {
+                "identify_s": TARGET_WALL_S,
+                "rms_over_floor": TARGET_RMS_RATIO,
+                "within_1_se": 0.9,
+                "homography_gap_deg": 0.1,
+            },
             "builds": rows,
         },
         args.out,

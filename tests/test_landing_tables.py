@@ -61,6 +61,9 @@ def test_bad_tables_are_one_line_errors(tmp_path):
     assert unit.landing_tables == ((3, (-5, 5), (1.0, 2.0), (0.1, 0.2)),)
     path = save_build(unit, tmp_path / "unit.json")
     assert load_build(path) == unit and load_build(path).build_id == unit.build_id
+    assert json.loads(path.read_text())["format_version"] == 2  # a reader of version 1 cannot hold tables
+    plain = json.loads(save_build(drawn, tmp_path / "drawn.json").read_text())
+    assert plain["format_version"] == 1 and "landing_tables" not in plain["payload"]["build"]
 
 
 def test_two_move_sizes_give_the_share_and_the_track_error_at_each_stop():

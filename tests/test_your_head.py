@@ -1,7 +1,7 @@
 """docs/your_head.md end to end through the hardware path, with tiny budgets: `dijit emulator`
 (build 3 standing in for a real head) on a real pty, calibrated with `dijit calibrate --backend
-hardware`, identified with `dijit identify`, an agent trained on the identified twin with
-`dijit train --build`, scored on the emulated head with `dijit evaluate --backend hardware`.
+hardware --landing-approach 10`, identified with `dijit identify`, an agent trained on the
+identified twin with `dijit train --build`, scored on the emulated head with `dijit evaluate --backend hardware`.
 About 3 minutes (slow)."""
 
 import json
@@ -36,13 +36,16 @@ def test_calibrate_identify_train_and_evaluate_an_emulated_head(tmp_path):
         assert port, proc.stderr.read()
         link = ["--backend", "hardware", "--port", port, "--cameras", "twin", "--image-size", SIZE]
         cal, unit = tmp_path / "cal.json", tmp_path / "unit.json"
-        _ok("calibrate", *link, "--step-deg", "10", "--out", str(cal))
+        _ok("calibrate", *link, "--step-deg", "10", "--landing-approach", "10", "--out", str(cal))
         _ok("identify", "--calibration", str(cal), "--out", str(unit))
         doc = json.loads(unit.read_text())["payload"]
         report = doc["identification"]
         assert report["calibration_build_id"].startswith(f"seed{SEED}-")  # the build the device reports
         for cam in ("left", "right"):
             assert report["rms_px"][cam] < 0.5 * report["design_rms_px"][cam]
+        # every view seen twice over the link: each eye's pan and tilt servo got its landing table
+        swept = {f"{cam}_{axis}" for cam in ("left", "right") for axis in ("pan", "tilt")}
+        assert {t["motor"] for t in report["landing_tables"]} == swept
         # The emulated unit's true parameters: each observed one within 3.5 standard errors of the truth,
         # the camera mounts (the largest deviations) among them.
         truth = dict(zip([p.name for p in PARAMETERS], to_vector(BuildParams.from_seed(SEED))))

@@ -34,8 +34,10 @@ def register(subparsers) -> None:
         "identify",
         help="fit a build's parameters to its calibration sweep (a per-unit twin)",
         description="Fit the link geometry, horn offsets, axis tilts, camera mounts, optical-centre offsets, "
-        "principal points and lens distortion of the unit a calibration was taken on, by least squares on "
-        "the ChArUco corners' reprojection error, and write the build file (load it with --build FILE).",
+        "principal points and lens distortion of the unit a calibration was taken on (and, from a sweep with a "
+        "second approach, `dijit calibrate --landing-approach 10`, each swept servo's overshoot share and "
+        "track error at the sweep's stops), by least squares on the ChArUco corners' reprojection error, "
+        "and write the build file (load it with --build FILE).",
     )
     p.add_argument("--calibration", required=True, metavar="FILE", help="calibration file (`dijit calibrate`)")
     p.add_argument("--out", required=True, metavar="FILE", help="build file to write (.json)")

@@ -189,6 +189,7 @@ class _Problem:
         }
         # Landing groups: per camera, approach and swept motor, one offset per motor value.
         approach = np.array([observations.approach_of(v) for v in observations.views])
+        self.first_approach = observations.approach_deg
         self.landing = []
         for cam in CAMERAS:
             seen = np.unique(self.view[cam])
@@ -244,14 +245,14 @@ class _Problem:
         return out
 
     def landing_rms_deg(self, z: np.ndarray) -> dict:
-        """camera -> {"pan", "tilt"}: the RMS (deg) of that servo's landing offsets over its stops."""
-        squares = {cam: {"pan": [], "tilt": []} for cam in CAMERAS}
+        """camera -> {"pan", "tilt"}: the RMS (deg) of that servo's landing offsets over its stops
+        (after the sweep's own approach; a second, longer one lands further from the design's)."""
+        out = {cam: {} for cam in CAMERAS}
         for g, offsets in zip(self.landing, self.landing_deg(z)):
-            squares[g.cam][("pan", "tilt")[PAN_TILT[g.cam].index(g.motor)]].extend(offsets**2)
-        return {
-            cam: {axis: round(float(np.sqrt(np.mean(sq))), 4) for axis, sq in axes.items() if sq}
-            for cam, axes in squares.items()
-        }
+            if g.approach == self.first_approach:
+                axis = ("pan", "tilt")[PAN_TILT[g.cam].index(g.motor)]
+                out[g.cam][axis] = round(float(np.sqrt(np.mean(offsets**2))), 4)
+        return out
 
     def servo(self, z: np.ndarray) -> np.ndarray:
         """(V, 9) servo outputs: the design servos' replay plus the landing offsets."""

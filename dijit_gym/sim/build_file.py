@@ -1,6 +1,7 @@
 """A build kept as a file (`dijit identify` writes one): versioned, checksummed, bound to the twin version.
 
-The file holds every `BuildParams` field, the build id it had when written (checked on loading:
+The file holds every `BuildParams` field (format version 2 where the build carries the unit's
+own servo landing tables, version 1 otherwise), the build id it had when written (checked on loading:
 the same parameters give the same id, so calibrations made on the build stay its own), the twin
 version it was identified on (`dijit_gym.sim.TWIN_VERSION`; another twin moves the same parameters
 differently, so such a file is refused) and, optionally, the identification report. Written
@@ -20,7 +21,9 @@ from dijit_gym.sim.build import BuildParams, EyeBuild
 from dijit_gym.sim.linkage import EyeLinkage, FourBar, NeckLinkage
 
 FORMAT_NAME = "dijit-gym/build"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 1  # what is written for a build without landing tables
+TABLES_VERSION = 2  # a build with the unit's own servo landing tables (a reader of 1 cannot hold them)
+READABLE_VERSIONS = (1, 2)
 SUFFIX = ".json"
 
 
@@ -29,8 +32,11 @@ class BuildFileError(ValueError):
 
 
 def build_to_dict(build: BuildParams) -> dict:
-    """Every field of `build` as plain JSON values."""
-    return json.loads(json.dumps(dataclasses.asdict(build)))
+    """Every field of `build` as plain JSON values (`landing_tables` only where it has some)."""
+    d = json.loads(json.dumps(dataclasses.asdict(build)))
+    if not build.landing_tables:
+        del d["landing_tables"]
+    return d
 
 
 def build_from_dict(d: dict) -> BuildParams:
@@ -64,7 +70,8 @@ def save_build(build: BuildParams, path: str | os.PathLike, *, identification: d
         "build": build_to_dict(build),
         "identification": identification,
     }
-    doc = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "sha256": checksum(payload), "payload": payload}
+    version = TABLES_VERSION if build.landing_tables else FORMAT_VERSION
+    doc = {"format": FORMAT_NAME, "format_version": version, "sha256": checksum(payload), "payload": payload}
     return atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False))
 
 
@@ -80,7 +87,7 @@ def _read_checked(path: str | os.PathLike) -> tuple[dict, dict]:
         path,
         what="build file",
         format_name=FORMAT_NAME,
-        versions=(FORMAT_VERSION,),
+        versions=READABLE_VERSIONS,
         payload_key="payload",
         error=BuildFileError,
         missing="`dijit identify` writes one",
