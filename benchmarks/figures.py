@@ -1003,6 +1003,24 @@ def parse_sections(text: str | None) -> list[str]:
     return names
 
 
+def run_section(figures: dict, name: str, work: Path, out: Path) -> None:
+    """Measure one section into `figures` and save the whole file at once (each section is kept as
+    soon as it is done)."""
+    t0 = time.perf_counter()
+    machine = machine_info()
+    (work / name).mkdir(parents=True, exist_ok=True)
+    result = SECTIONS[name](work / name)
+    result["section_wall_s"] = round(time.perf_counter() - t0, 1)
+    result["machine"] = machine
+    result["measured_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    record_section(figures, name, result)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp_file = out.with_suffix(".tmp")
+    tmp_file.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n")
+    tmp_file.replace(out)
+    print(f"{name}: {result['section_wall_s']} s", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", default=None, help=f"comma-separated sections among: {', '.join(SECTIONS)}")
@@ -1020,23 +1038,22 @@ def main(argv=None) -> int:
         print(f"figures.py: {e}", file=sys.stderr)
         return 2
     figures = json.loads(args.out.read_text()) if args.out.exists() else {}
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, tempfile.TemporaryDirectory() as cache:
         work = args.work or Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        for name in sections:
-            t0 = time.perf_counter()
-            machine = machine_info()
-            (work / name).mkdir(parents=True, exist_ok=True)
-            result = SECTIONS[name](work / name)
-            result["section_wall_s"] = round(time.perf_counter() - t0, 1)
-            result["machine"] = machine
-            result["measured_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-            record_section(figures, name, result)
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            tmp_file = args.out.with_suffix(".tmp")
-            tmp_file.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n")
-            tmp_file.replace(args.out)  # each section saved as soon as it is done
-            print(f"{name}: {result['section_wall_s']} s", file=sys.stderr)
+        # Every calibration made afresh by this checkout, as on a new clone: a calibration in the
+        # user cache carries its build id and twin version but not the code that took it, and one
+        # taken while a twin version was being built would otherwise be reused.
+        before = os.environ.get("DIJIT_GYM_CACHE")
+        os.environ["DIJIT_GYM_CACHE"] = cache
+        try:
+            for name in sections:
+                run_section(figures, name, work, args.out)
+        finally:
+            if before is None:
+                os.environ.pop("DIJIT_GYM_CACHE", None)
+            else:
+                os.environ["DIJIT_GYM_CACHE"] = before
     problems = check_bands(figures, sections)
     for p in problems:
         print(f"out of band: {p}", file=sys.stderr)
