@@ -52,6 +52,8 @@ def test_bad_tables_are_one_line_errors(tmp_path):
         "track errors": [(0, (5,), (1,), (1e300,))],
         "increase within": [(0, (2**63,), (1,), (0,))],
         "(motor, stops, factor, track_deg)": ["left_pan"],
+        "a landing table is": [(0, (5.5,), (1,), (0,))],  # stops are integer degrees
+        "a tuple of tables": None,
     }
     for words, tables in bad.items():
         with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(")", r"\)")) as err:
@@ -117,7 +119,18 @@ def test_a_second_approach_captures_every_view_twice_and_keeps_the_homographies_
     again = cf.load_calibration(path)
     assert [v.approach_deg for v in again.observations.views] == [v.approach_deg for v in views]
     # a reader of version 2 would take every view for the first approach: the file says version 3
-    assert json.loads(path.read_text())["format_version"] == cf.TWO_APPROACH_VERSION
+    doc = json.loads(path.read_text())
+    assert doc["format_version"] == cf.TWO_APPROACH_VERSION
+    from dijit_gym.checked_json import checksum
+
+    for bad in (True, 1e300, 2**63, -1, "10", [10]):  # valid-checksum mutants of one view's approach
+        mutant = json.loads(json.dumps(doc))
+        mutant["calibration"]["observations"]["views"][1]["approach_deg"] = bad
+        mutant["sha256"] = checksum(mutant["calibration"])
+        damaged = path.with_name("mutant.json")
+        damaged.write_text(json.dumps(mutant))
+        with pytest.raises(cf.CalibrationFileError, match="damaged"):
+            cf.load_calibration(damaged)
 
 
 def test_identify_fits_each_swept_servo_s_landing_at_the_stops(two_approach_sweep, tmp_path, capsys):
@@ -141,3 +154,35 @@ def test_identify_fits_each_swept_servo_s_landing_at_the_stops(two_approach_swee
         fitted = unit.overshoot[m] * np.array(factor)
         assert np.corrcoef(true_share, fitted)[0, 1] > 0.8, MOTORS[m].name
         assert np.sqrt(np.mean((fitted - true_share) ** 2)) < 0.5 * np.std(true_share)
+
+
+def test_damaged_landing_tables_in_a_checksummed_build_file_are_one_line_errors(tmp_path):
+    """Valid-checksum mutants of a build file's tables: each loads as the build it says, or is
+    refused as damaged; never another exception, never a build with other tables."""
+    from dijit_gym.checked_json import checksum
+    from dijit_gym.sim.build_file import BuildFileError
+
+    unit = dataclasses.replace(
+        BuildParams.from_seed(SEED), landing_tables=[(0, [-5, 0, 5], [1, 2, 0.5], [0.1, 0, -0.1])]
+    )
+    path = save_build(unit, tmp_path / "unit.json")
+    doc = json.loads(path.read_text())
+    rng = np.random.default_rng(0)
+    weird = [None, True, "x", [], [[]], 1e300, -1e300, -(2**63), 2**63, 0.5, 7, {"a": 1}]  # JSON has no inf
+    for _ in range(200):
+        mutant = json.loads(json.dumps(doc))
+        tables = mutant["payload"]["build"]["landing_tables"]
+        where = rng.integers(4)
+        value = weird[rng.integers(len(weird))]
+        if where == 0:
+            tables[0][0] = value
+        elif isinstance(tables[0][where], list):
+            tables[0][where][rng.integers(3)] = value
+        mutant["sha256"] = checksum(mutant["payload"])
+        path.write_text(json.dumps(mutant))
+        try:
+            loaded = load_build(path)
+        except BuildFileError as err:
+            assert "\n" not in str(err)
+        else:  # what still holds valid tables is the build it describes (its id checked on loading)
+            assert loaded.build_id == mutant["payload"]["build_id"]

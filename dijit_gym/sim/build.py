@@ -350,7 +350,9 @@ def _tilted_axis(axis, rng: np.random.Generator) -> tuple[float, float, float]:
     return tuple(a / np.linalg.norm(a))
 
 
-LANDING_FACTOR_RANGE = (-5.0, 5.0)  # a measured overshoot factor beyond this is not a servo's
+# Sanity bounds on measured landing tables (not physical figures: drawn factors stay within 0-3,
+# drawn track errors within about 1 deg); a fit beyond them is not a servo's landing.
+LANDING_FACTOR_RANGE = (-5.0, 5.0)
 LANDING_TRACK_MAX_DEG = 5.0
 
 
@@ -359,14 +361,17 @@ def check_landing_tables(tables) -> tuple:
     a motor index, its stops (increasing integer servo degrees within TRACK_GRID_DEG), the factor
     on the motor's overshoot share at each stop (linear in between, held beyond the end stops) and
     the potentiometer track error (deg) at each stop (elsewhere their mean)."""
+    if not isinstance(tables, tuple | list):
+        raise ValueError(f"landing_tables must be a tuple of tables, got {type(tables).__name__}")
     out, motors = [], set()
     for entry in tables:
         try:
             motor, stops, factor, track = entry
-            motor = int(motor)
-            stops = tuple(int(x) for x in stops)
+            if isinstance(motor, bool) or float(motor) != int(motor) or any(float(x) != int(x) for x in stops):
+                raise ValueError("motor and stops must be integers")
+            motor, stops = int(motor), tuple(int(x) for x in stops)
             factor, track = tuple(float(x) for x in factor), tuple(float(x) for x in track)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ValueError(f"a landing table is (motor, stops, factor, track_deg), got {entry!r}") from exc
         lo, hi = int(TRACK_GRID_DEG[0]), int(TRACK_GRID_DEG[-1])
         if not 0 <= motor < N_MOTORS or motor in motors:
