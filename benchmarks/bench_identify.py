@@ -116,6 +116,9 @@ def run_one(seed: int, size: tuple[int, int], landing_approach: int = 0, homogra
         "of_parameters": len(result.parameters),
         "within_1_se": round(float(np.mean(z < 1)), 3),
         "within_3_se": round(float(np.mean(z < 3)), 3),
+        # honest standard errors put 68 % within one and 90 % within 1.645 (the errors' RMS in SE: 1)
+        "within_1645_se": round(float(np.mean(z < 1.645)), 3),
+        "rms_error_in_se": round(float(np.sqrt(np.mean(z**2))), 3),
         "not_observed": [p.name for p in result.parameters if not p.observed],
         "landing_approach_deg": landing_approach,
         "landing_tables": landing_table_errors(true, result.build),
