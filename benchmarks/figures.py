@@ -25,6 +25,10 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
 - line_noise: `benchmarks/bench_line_noise.py` on this checkout and on the last commit whose
   frames had no leading delimiter (LINE_NOISE_BEFORE, extracted with `git archive`).
 
+`--baselines --only pixels_ppo,tasks_ppo` measures only those sections' baselines again (the
+homography calibrated afresh) and keeps their agents' recorded scores, with the agents' time and
+machine; the section says when and where its baselines were measured (`baselines_remeasured`).
+
 Every section records the twin version it was measured on (`twin_version`; sections without it are
 version 1's). When the controller section is remeasured on a new twin version, the previous one is
 kept as `controller_twinN`: the tables of sections still measured on version N (the PPO agents, the
@@ -63,8 +67,8 @@ from agent_runs import HELD_OUT_BUILDS, protocol_score  # noqa: E402
 from machine_info import machine_info  # noqa: E402
 from pixels_agents import ABLATION_LABELS as PIXELS_ABLATION_LABELS  # noqa: E402
 from pixels_agents import ablation_order as pixels_ablation_order  # noqa: E402
-from pixels_agents import pixels_ppo  # noqa: E402
-from task_agents import tasks_ppo  # noqa: E402
+from pixels_agents import pixels_ppo, refresh_homography  # noqa: E402
+from task_agents import refresh_baselines, tasks_ppo  # noqa: E402
 
 from dijit_gym import TWIN_VERSION  # noqa: E402
 
@@ -576,6 +580,9 @@ SECTIONS = {
     "hardware_link": hardware_link,
     "line_noise": line_noise,
 }
+# The sections whose baselines `--baselines` measures again, keeping their agents' recorded scores
+# (agents take hours to train; a baseline, minutes).
+BASELINE_REFRESH = {"pixels_ppo": refresh_homography, "tasks_ppo": refresh_baselines}
 
 
 # ---- bands -------------------------------------------------------------------------------------
@@ -1003,16 +1010,45 @@ def parse_sections(text: str | None) -> list[str]:
     return names
 
 
-def run_section(figures: dict, name: str, work: Path, out: Path) -> None:
-    """Measure one section into `figures` and save the whole file at once (each section is kept as
-    soon as it is done)."""
+def _utc_now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+
+
+def check_baseline_refresh(figures: dict, sections: list[str]) -> None:
+    """Refuse `--baselines` for sections without baselines to refresh, absent from the file, or
+    measured on another twin version (their agents would be scored on another twin)."""
+    for name in sections:
+        if name not in BASELINE_REFRESH:
+            raise ValueError(f"--baselines takes sections among {', '.join(BASELINE_REFRESH)}, got {name!r}")
+        if name not in figures:
+            raise ValueError(f"--baselines: {name} is not in the output file: measure it whole first")
+        if twin_version_of(figures[name]) != TWIN_VERSION:
+            raise ValueError(
+                f"--baselines: {name} was measured on twin version {twin_version_of(figures[name])}, "
+                f"this is {TWIN_VERSION}: measure it whole"
+            )
+
+
+def run_section(figures: dict, name: str, work: Path, out: Path, baselines: bool = False) -> None:
+    """Measure one section into `figures` (with `baselines`, only its baselines, the rest kept
+    with its own time and machine) and save the whole file at once (each section is kept as soon
+    as it is done)."""
     t0 = time.perf_counter()
     machine = machine_info()
     (work / name).mkdir(parents=True, exist_ok=True)
-    result = SECTIONS[name](work / name)
-    result["section_wall_s"] = round(time.perf_counter() - t0, 1)
-    result["machine"] = machine
-    result["measured_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    if baselines:
+        result = BASELINE_REFRESH[name](figures[name], work / name)
+        result["baselines_remeasured"] = {
+            "wall_s": round(time.perf_counter() - t0, 1),
+            "machine": machine,
+            "measured_utc": _utc_now(),
+        }
+    else:
+        result = SECTIONS[name](work / name)
+        result.pop("baselines_remeasured", None)
+        result["section_wall_s"] = round(time.perf_counter() - t0, 1)
+        result["machine"] = machine
+        result["measured_utc"] = _utc_now()
     record_section(figures, name, result)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp_file = out.with_suffix(".tmp")
@@ -1026,18 +1062,27 @@ def main(argv=None) -> int:
     parser.add_argument("--only", default=None, help=f"comma-separated sections among: {', '.join(SECTIONS)}")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"JSON file (default: {DEFAULT_OUT})")
     parser.add_argument("--work", type=Path, default=None, help="keep run folders here (default: a temporary one)")
+    parser.add_argument(
+        "--baselines",
+        action="store_true",
+        help=f"with --only among {', '.join(BASELINE_REFRESH)}: only the baselines again, the agents' scores kept",
+    )
     parser.add_argument("--markdown", action="store_true", help="print what the README quotes from --out; run nothing")
     args = parser.parse_args(argv)
     if args.markdown:
         for name, (file, text) in quotes(json.loads(args.out.read_text())).items():
             print(f"<!-- {file}: {name} -->\n{text}\n")
         return 0
+    figures = json.loads(args.out.read_text()) if args.out.exists() else {}
     try:
+        if args.baselines and args.only is None:
+            raise ValueError(f"--baselines needs --only, among {', '.join(BASELINE_REFRESH)}")
         sections = parse_sections(args.only)
+        if args.baselines:
+            check_baseline_refresh(figures, sections)
     except ValueError as e:
         print(f"figures.py: {e}", file=sys.stderr)
         return 2
-    figures = json.loads(args.out.read_text()) if args.out.exists() else {}
     with tempfile.TemporaryDirectory() as tmp, tempfile.TemporaryDirectory() as cache:
         work = args.work or Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
@@ -1048,7 +1093,7 @@ def main(argv=None) -> int:
         os.environ["DIJIT_GYM_CACHE"] = cache
         try:
             for name in sections:
-                run_section(figures, name, work, args.out)
+                run_section(figures, name, work, args.out, baselines=args.baselines)
         finally:
             if before is None:
                 os.environ.pop("DIJIT_GYM_CACHE", None)

@@ -196,6 +196,15 @@ def pixels_ppo(work: Path) -> dict:
     return result
 
 
+def refresh_homography(section: dict, work: Path) -> dict:
+    """`section` (a recorded pixels_ppo section) with its homography measured again on the same
+    trials and the summary against it recomputed; the agents' recorded scores are kept."""
+    homography = protocol_score("homography", work / "eval_homography", trials=TRIALS)
+    result = {**section, "homography": homography, "summary": summarise(section["seeds"], homography)}
+    draw_curves(result)
+    return result
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, required=True, help="run folders and reports go here")

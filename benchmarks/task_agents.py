@@ -124,6 +124,17 @@ def tasks_ppo(work: Path, tasks=TASKS) -> dict:
     return out
 
 
+def refresh_baselines(section: dict, work: Path) -> dict:
+    """`section` (a recorded tasks_ppo section) with each task's baseline scored again on the same
+    episodes; the agents' recorded scores are kept."""
+    result = {
+        task: {**r, "baseline": score(task, "baseline", work / task / "eval_baseline")} if task in TASKS else r
+        for task, r in section.items()
+    }
+    draw_curves(result)
+    return result
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, required=True, help="run folders and reports go here")

@@ -69,6 +69,22 @@ def test_unknown_sections_are_refused():
     assert figures.parse_sections("bench, ppo") == ["bench", "ppo"]
 
 
+def test_baselines_alone_are_refused_where_there_is_no_recorded_section_of_this_twin(tmp_path, capsys):
+    out = tmp_path / "figures.json"
+    out.write_text(json.dumps({"tasks_ppo": {"twin_version": figures.TWIN_VERSION - 1}}))
+    cases = [
+        (["--baselines"], "--baselines needs --only"),
+        (["--baselines", "--only", "controller"], "--baselines takes sections among pixels_ppo, tasks_ppo"),
+        (["--baselines", "--only", "pixels_ppo"], "pixels_ppo is not in the output file"),
+        (["--baselines", "--only", "tasks_ppo"], f"measured on twin version {figures.TWIN_VERSION - 1}"),
+    ]
+    for argv, message in cases:
+        assert figures.main([*argv, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
+    assert json.loads(out.read_text()) == {"tasks_ppo": {"twin_version": figures.TWIN_VERSION - 1}}
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(1800)
 @pytest.mark.parametrize(
