@@ -1054,7 +1054,7 @@ def run_section(figures: dict, name: str, work: Path, out: Path, baselines: bool
     tmp_file = out.with_suffix(".tmp")
     tmp_file.write_text(json.dumps(figures, indent=1, sort_keys=True) + "\n")
     tmp_file.replace(out)
-    print(f"{name}: {result['section_wall_s']} s", file=sys.stderr)
+    print(f"{name}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
 
 
 def main(argv=None) -> int:
