@@ -19,6 +19,10 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
 - tasks_ppo: each task's PPO preset (pursuit, stabilize, search; `benchmarks/task_agents.py`)
   trained on build 0 and scored, with its checkpoints, beside the task's baseline on the same 20
   seeded episodes; draws docs/task_learning_curves.png.
+- unit_agents: the twin of one unit through the CLI (`benchmarks/unit_agents.py`): builds 0-2
+  calibrated with a second approach and identified; per build an agent trained on the identified
+  twin and one on the true build, scored on the true build beside the homography calibrated
+  there and on the identified twin, and on build 0 beside an agent trained over builds 1-16.
 - demo: the wall time of `dijit demo` (set-up excluded) and of its parts.
 - hardware_link: the README's hardware example as written: `dijit emulator --build 3` in its own
   process, then `dijit calibrate` and `dijit evaluate --backend hardware --cameras twin` over its pty.
@@ -41,7 +45,7 @@ its load: their bands are wide and the file records the machine.
 
 Run: `MUJOCO_GL=egl python benchmarks/figures.py [--only SECTION[,SECTION]] [--out FILE]`
 (default out: benchmarks/results/figures.json; all sections take 7-9 hours on 2 cores,
-the PPO trainings most of it: tasks_ppo about 2 h, pixels_ppo 3-4 h).
+the PPO trainings most of it: tasks_ppo about 2 h, pixels_ppo 3-4 h, unit_agents 0.5-1.5 h).
 """
 
 from __future__ import annotations
@@ -69,6 +73,7 @@ from pixels_agents import ABLATION_LABELS as PIXELS_ABLATION_LABELS  # noqa: E40
 from pixels_agents import ablation_order as pixels_ablation_order  # noqa: E402
 from pixels_agents import pixels_ppo, refresh_homography  # noqa: E402
 from task_agents import refresh_baselines, tasks_ppo  # noqa: E402
+from unit_agents import unit_agents  # noqa: E402
 
 from dijit_gym import TWIN_VERSION  # noqa: E402
 
@@ -158,6 +163,15 @@ BANDS = {
     "tasks_ppo.search.ppo.success": (0.0, 0.6),
     "tasks_ppo.search.baseline.success": (0.85, 1.0),
     "tasks_ppo.*.train_wall_s": (300, 10800),
+    "unit_agents.builds.*.homography.*.primary_mean_deg": (0.8, 1.6),
+    "unit_agents.builds.*.homography_identified_minus_true_deg.*": (-0.15, 0.15),  # issue 11: within 0.1 deg
+    "unit_agents.builds.*.unit_agent.*.primary_mean_deg": (0.5, 1.4),
+    "unit_agents.builds.*.true_agent.*.primary_mean_deg": (0.5, 1.3),
+    "unit_agents.builds.*.unit_agent_over_true_agent.*": (0.8, 1.3),  # issue 11: at most 1.1
+    "unit_agents.builds.0.distribution_agent.*.primary_mean_deg": (0.7, 2.0),
+    "unit_agents.builds.*.identify_s": (2, 300),
+    "unit_agents.builds.*.train_wall_s.*": (60, 3600),
+    "unit_agents.distribution_train_wall_s": (60, 3600),
     "demo.total_s": (60, 2400),  # loaded machines: 25 min at a load average of 10
     "hardware_link.calibrate_s": (5, 300),
     "hardware_link.evaluate_s": (20, 900),
@@ -576,6 +590,7 @@ SECTIONS = {
     "ablations": ablations,
     "pixels_ppo": pixels_ppo,
     "tasks_ppo": tasks_ppo,
+    "unit_agents": unit_agents,
     "demo": demo,
     "hardware_link": hardware_link,
     "line_noise": line_noise,
@@ -889,6 +904,29 @@ def task_agents_table(f: dict) -> str:
     return "\n".join(rows)
 
 
+def unit_agents_table(f: dict) -> str:
+    """Per simulated unit: the homography on it and on its identified twin, the agents scored on it."""
+    rows = [
+        "| build (the unit) | homography, calibrated on the unit | homography on the identified twin "
+        "| agent trained on the identified twin | below the homography | agent trained on the unit itself "
+        "| the first over the second | agent trained on builds 1-16 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for build, r in f["builds"].items():
+        below = " / ".join(f"{100 * r['unit_agent_below_homography'][cam]:.0f}" for cam in EYES)
+        over = " / ".join(f"{r['unit_agent_over_true_agent'][cam]:.2f}" for cam in EYES)
+        spread = _pair(r["distribution_agent"], "primary_mean_deg") if "distribution_agent" in r else "(trained on it)"
+        mean = {
+            k: _pair(r[k], "primary_mean_deg")
+            for k in ("homography", "homography_identified", "unit_agent", "true_agent")
+        }
+        rows.append(
+            f"| {build} | {mean['homography']} | {mean['homography_identified']} | {mean['unit_agent']} | {below} % "
+            f"| {mean['true_agent']} | {over}x | {spread} |"
+        )
+    return "\n".join(rows)
+
+
 def bench_table(f: dict) -> str:
     t = f["targets"]
     goals = {
@@ -979,6 +1017,7 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     agents_md["pixels ablations"] = pixels_ablation_table(figures["pixels_ppo"])
     agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, controller_of(figures, "ablations"))
     readme["task agents table"] = task_agents_table(figures["tasks_ppo"])
+    readme["unit agents table"] = unit_agents_table(figures["unit_agents"])
     readme["task bench"] = task_bench_text(bench["tasks"])
     hardware_md = {"line noise table": line_noise_table(figures["line_noise"])}
     side = train["pixels_side_by_side"]
