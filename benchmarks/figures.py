@@ -166,12 +166,12 @@ BANDS = {
     "unit_agents.builds.*.homography.*.primary_mean_deg": (0.8, 1.6),
     "unit_agents.builds.*.homography_identified_minus_true_deg.*": (-0.15, 0.15),  # issue 11: within 0.1 deg
     "unit_agents.builds.*.unit_agent.*.primary_mean_deg": (0.5, 1.4),
+    "unit_agents.builds.*.unit_agent.*.primary_sd_deg": (0.0, 0.2),
     "unit_agents.builds.*.true_agent.*.primary_mean_deg": (0.5, 1.3),
     "unit_agents.builds.*.unit_agent_over_true_agent.*": (0.8, 1.3),  # issue 11: at most 1.1
-    "unit_agents.builds.0.distribution_agent.*.primary_mean_deg": (0.7, 2.0),
+    "unit_agents.builds.0.distribution_agent.*.primary_mean_deg": (0.6, 2.0),
     "unit_agents.builds.*.identify_s": (2, 300),
-    "unit_agents.builds.*.train_wall_s.*": (60, 3600),
-    "unit_agents.distribution_train_wall_s": (60, 3600),
+    "unit_agents.train_wall_s.*": (60, 3600),
     "demo.total_s": (60, 2400),  # loaded machines: 25 min at a load average of 10
     "hardware_link.calibrate_s": (5, 300),
     "hardware_link.evaluate_s": (20, 900),
@@ -908,18 +908,18 @@ def unit_agents_table(f: dict) -> str:
     """Per simulated unit: the homography on it and on its identified twin, the agents scored on it."""
     rows = [
         "| build (the unit) | homography, calibrated on the unit | homography on the identified twin "
-        "| agent trained on the identified twin | below the homography | agent trained on the unit itself "
-        "| the first over the second | agent trained on builds 1-16 |",
+        "| agent trained on the identified twin (sd) | below the homography | agent trained on the unit itself (sd) "
+        "| the first over the second | agent trained on builds 1-16 (sd) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for build, r in f["builds"].items():
         below = " / ".join(f"{100 * r['unit_agent_below_homography'][cam]:.0f}" for cam in EYES)
         over = " / ".join(f"{r['unit_agent_over_true_agent'][cam]:.2f}" for cam in EYES)
-        spread = _pair(r["distribution_agent"], "primary_mean_deg") if "distribution_agent" in r else "(trained on it)"
-        mean = {
-            k: _pair(r[k], "primary_mean_deg")
-            for k in ("homography", "homography_identified", "unit_agent", "true_agent")
-        }
+        mean = {k: _pair(r[k], "primary_mean_deg") for k in ("homography", "homography_identified")}
+        for k in ("unit_agent", "true_agent", "distribution_agent"):
+            if k in r:
+                mean[k] = f"{_pair(r[k], 'primary_mean_deg')} ({_pair(r[k], 'primary_sd_deg')})"
+        spread = mean.get("distribution_agent", "(trained on it)")
         rows.append(
             f"| {build} | {mean['homography']} | {mean['homography_identified']} | {mean['unit_agent']} | {below} % "
             f"| {mean['true_agent']} | {over}x | {spread} |"

@@ -1,19 +1,23 @@
 """The twin of one unit, end to end through the CLI (docs/your_head.md), on simulated units whose
-truth is known: per build, calibrate with a second approach, identify, train an agent on the
-identified twin, and score it on the true build beside the homography calibrated there, the
-homography on the identified twin, an agent trained on the true build itself and one trained over
-builds 1-16 (every agent without its IMUs, as the unit's agent trains: docs/your_head.md says why).
+truth is known: per build, calibrate with a second approach and identify; train agents on the
+identified twin and on the true build itself (three seeds each), and score them on the true build
+beside the homography calibrated there and the homography on the identified twin; on the builds
+the distribution never held, beside agents trained over builds 1-16 too. Every agent goes without
+its IMUs, as a unit's agent trains (docs/your_head.md says why).
 
 figures.py's `unit_agents` section runs it; alone:
-`MUJOCO_GL=egl python benchmarks/unit_agents.py --work DIR [--builds 0,1,2] [--out FILE]`.
-Each build's two trainings run side by side (one torch thread each).
+`MUJOCO_GL=egl python benchmarks/unit_agents.py --work DIR [--builds 0,1,2] [--seeds 0,1,2] [--out FILE]`.
+Two commands run at a time (one torch thread each, for a 2-core machine). A finished training in
+DIR is scored again, not retrained (delete its folder to retrain it).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import operator
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -25,11 +29,13 @@ from agent_runs import write_json  # noqa: E402  (benchmarks/agent_runs.py)
 
 ROOT = Path(__file__).resolve().parent.parent
 BUILDS = (0, 1, 2)
-UNSEEN_BY_DISTRIBUTION = (0,)  # the builds the distribution's agent (builds 1-16) never trained on
+SEEDS = (0, 1, 2)
+UNSEEN_BY_DISTRIBUTION = (0,)  # of BUILDS, those the distribution's agents (builds 1-16) never trained on
 EYES = ("left", "right")
 TIMESTEPS = 100_000
 LANDING_APPROACH_DEG = 10
 SWEEP_SIZE = "320x216"
+WORKERS = 2
 SCORING = ["--repeatability", "0", "0", "--no-progress"]  # the paper's 175 trials, seed 0
 
 
@@ -37,132 +43,203 @@ def dijit(*args: str) -> list[str]:
     return [sys.executable, "-m", "dijit_gym.cli", *args]
 
 
-def agent(timesteps: int) -> list[str]:
+def agent(timesteps: int, seed: int) -> list[str]:
     """`dijit train`'s options for every agent here: the features preset without its IMUs."""
-    return ["--agent", "features", "--no-imu", "--timesteps", str(timesteps), "--set", "eval_freq=0", "--no-progress"]
+    return [
+        "--agent", "features", "--no-imu", "--timesteps", str(timesteps), "--seed", str(seed),
+        "--set", "eval_freq=0", "--no-progress", "--no-tensorboard",
+    ]  # fmt: skip
 
 
-def cli_env(work: Path) -> dict:
-    """The commands' environment: a calibration cache of their own (every calibration made afresh)."""
-    return {**os.environ, "DIJIT_GYM_CACHE": str(work / "calibrations")}
-
-
-def run(cmd: list[str], env: dict) -> float:
-    """Run one CLI command to its end; its wall time (a failure raises with its last line)."""
-    t0 = time.perf_counter()
-    done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env)
-    if done.returncode != 0:
-        raise RuntimeError(f"{' '.join(cmd[2:])} failed: {done.stderr.strip().splitlines()[-1:]}")
-    return round(time.perf_counter() - t0, 1)
-
-
-def run_side_by_side(cmds: list[list[str]], env: dict) -> list[float]:
-    """Run the commands at once (one core each); each one's wall time."""
-    t0 = time.perf_counter()
-    procs = [
-        subprocess.Popen(c, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        for c in cmds
-    ]
-    walls = []
-    for cmd, proc in zip(cmds, procs, strict=True):
-        _, err = proc.communicate()
-        walls.append(round(time.perf_counter() - t0, 1))
-        if proc.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd[2:])} failed: {err.strip().splitlines()[-1:]}")
+def run_all(cmds: dict[str, list[str]], work: Path, workers: int = WORKERS) -> dict[str, float]:
+    """Run every command, `workers` at a time, with a calibration cache of their own under `work`
+    (every calibration made afresh) and each one's output in work/logs; {name: wall time}. A
+    failure stops the others and raises with its last line."""
+    env = {**os.environ, "DIJIT_GYM_CACHE": str(work / "calibrations")}
+    logs = work / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    queue, running, walls = list(cmds.items()), {}, {}
+    while queue or running:
+        while queue and len(running) < workers:
+            name, cmd = queue.pop(0)
+            log = logs / (name.replace("/", "_").replace(" ", "_") + ".log")
+            with log.open("w") as f:
+                proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
+            running[name] = (proc, cmd, log, time.perf_counter())
+        time.sleep(0.2)
+        for name, (proc, cmd, log, t0) in list(running.items()):
+            if proc.poll() is None:
+                continue
+            del running[name]
+            if proc.returncode != 0:
+                for other, *_ in running.values():
+                    other.kill()
+                last = log.read_text(errors="replace").strip().splitlines()[-1:]
+                raise RuntimeError(f"{' '.join(cmd[2:])} failed ({log}): {last}")
+            walls[name] = round(time.perf_counter() - t0, 1)
     return walls
 
 
-def score(policy: str, head: list[str], out: Path, env: dict) -> dict:
-    """Mean primary and corrective error per eye of `policy` on the head `head` names."""
-    run(dijit("evaluate", "--policy", policy, *head, *SCORING, "--out", str(out)), env)
-    eyes = json.loads((out / "report.json").read_text())["eyes"]
+def finished(run_dir: Path) -> bool:
+    """A run folder whose training ended (`dijit train` renames DIR.partial to DIR when done)."""
+    try:
+        return json.loads((run_dir / "config.json").read_text())["summary"]["status"] == "done"
+    except (OSError, KeyError, TypeError, json.JSONDecodeError):
+        return False
+
+
+def primary(report_dir: Path) -> dict:
+    eyes = json.loads((report_dir / "report.json").read_text())["eyes"]
+    return {cam: round(eyes[cam]["primary"]["mean_deg"], 6) for cam in EYES}
+
+
+def over_seeds(per_seed: dict) -> dict:
+    """Per eye: the mean primary error over seeds, its sd and each seed's."""
     return {
-        cam: {f"{s}_mean_deg": round(eyes[cam][s]["mean_deg"], 6) for s in ("primary", "corrective")} for cam in EYES
+        cam: {
+            "primary_mean_deg": round(statistics.fmean(s[cam] for s in per_seed.values()), 6),
+            "primary_sd_deg": round(statistics.stdev(s[cam] for s in per_seed.values()), 6)
+            if len(per_seed) > 1
+            else 0.0,
+            "per_seed": {seed: s[cam] for seed, s in per_seed.items()},
+        }
+        for cam in EYES
     }
 
 
 def per_eye(a: dict, b: dict, how) -> dict:
+    """`how(a's mean primary error, b's)` per eye."""
     return {cam: round(how(a[cam]["primary_mean_deg"], b[cam]["primary_mean_deg"]), 6) for cam in EYES}
 
 
-def unit_result(build: int, work: Path, distribution_run: Path, timesteps: int, env: dict) -> dict:
-    """One simulated unit: its calibration, identification, agents and scores."""
+def share_below(x: float, y: float) -> float:
+    return 1.0 - x / y
+
+
+def run_name(key: tuple) -> str:
+    """'unit_build0_seed1' for ("unit", 0, 1); the distribution's without a build."""
+    kind, build, seed = key
+    return f"{kind}_seed{seed}" if build is None else f"{kind}_build{build}_seed{seed}"
+
+
+def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTEPS) -> dict:
+    """figures.py's section: per build its identification, agents and scores."""
     work.mkdir(parents=True, exist_ok=True)
-    cal, unit = work / "cal.json", work / "unit.json"
-    true_head = ["--build-seed", str(build)]
-    calibrate = ["calibrate", *true_head, "--landing-approach", str(LANDING_APPROACH_DEG), "--image-size", SWEEP_SIZE]
-    calibrate_s = run(dijit(*calibrate, "--no-progress", "--out", str(cal)), env)
-    identify_s = run(dijit("identify", "--calibration", str(cal), "--out", str(unit), "--no-progress"), env)
-    unit_run, true_run = work / "unit_agent", work / "true_agent"
-    unit_s, true_s = run_side_by_side(
-        [
-            dijit("train", *agent(timesteps), "--build", str(unit), "--build-spread", "1", "--out", str(unit_run)),
-            dijit("train", *agent(timesteps), *true_head, "--out", str(true_run)),
-        ],
-        env,
+    unit = {b: work / f"build{b}" / "unit.json" for b in builds}
+    for b in builds:
+        unit[b].parent.mkdir(parents=True, exist_ok=True)
+    cal = {b: unit[b].parent / "cal.json" for b in builds}
+    calibrate = ["--landing-approach", str(LANDING_APPROACH_DEG), "--image-size", SWEEP_SIZE, "--no-progress"]
+    cal_s = run_all(
+        {
+            f"calibrate {b}": dijit("calibrate", "--build-seed", str(b), *calibrate, "--out", str(cal[b]))
+            for b in builds
+        },
+        work,
     )
-    result = {
-        "calibrate_s": calibrate_s,
-        "identify_s": identify_s,
-        "train_wall_s": {"unit_agent": unit_s, "true_agent": true_s},
-        "homography": score("homography", true_head, work / "eval_homography", env),
-        "homography_identified": score("homography", ["--build", str(unit)], work / "eval_homography_identified", env),
-        "unit_agent": score(f"ppo:{unit_run}", true_head, work / "eval_unit_agent", env),
-        "true_agent": score(f"ppo:{true_run}", true_head, work / "eval_true_agent", env),
+    ident = {
+        f"identify {b}": dijit("identify", "--calibration", str(cal[b]), "--out", str(unit[b]), "--no-progress")
+        for b in builds
     }
-    result["homography_identified_minus_true_deg"] = per_eye(
-        result["homography_identified"], result["homography"], lambda a, b: a - b
+    identify_s = run_all(ident, work, workers=1)  # timed alone: issue 11's 60 s target
+
+    runs = {}  # (kind, build or None, seed) -> run folder
+    trainings = {}
+    for seed in seeds:
+        if any(b in UNSEEN_BY_DISTRIBUTION for b in builds):
+            runs["distribution", None, seed] = work / f"distribution_seed{seed}"
+            trainings["distribution", None, seed] = ["--builds", "distribution"]
+        for b in builds:
+            runs["unit", b, seed] = unit[b].parent / f"unit_agent_seed{seed}"
+            trainings["unit", b, seed] = ["--build", str(unit[b]), "--build-spread", "1"]
+            runs["true", b, seed] = unit[b].parent / f"true_agent_seed{seed}"
+            trainings["true", b, seed] = ["--build-seed", str(b)]
+    train_s = run_all(
+        {
+            run_name(key): dijit("train", *agent(timesteps, key[2]), *where, "--out", str(runs[key]))
+            for key, where in trainings.items()
+            if not finished(runs[key])
+        },
+        work,
     )
-    result["unit_agent_below_homography"] = per_eye(result["unit_agent"], result["homography"], lambda a, b: 1 - a / b)
-    result["unit_agent_over_true_agent"] = per_eye(result["unit_agent"], result["true_agent"], lambda a, b: a / b)
-    if build in UNSEEN_BY_DISTRIBUTION:
-        result["distribution_agent"] = score(
-            f"ppo:{distribution_run}", true_head, work / "eval_distribution_agent", env
-        )
-        result["unit_agent_below_distribution_agent"] = per_eye(
-            result["unit_agent"], result["distribution_agent"], lambda a, b: 1 - a / b
-        )
-    return result
 
+    scores = {}  # (policy key, build) -> report folder
+    evaluations = {}
+    for b in builds:
+        head = ["--build-seed", str(b)]
+        scores["homography", b] = unit[b].parent / "eval_homography"
+        evaluations["homography", b] = ["homography", *head]
+        scores["homography_identified", b] = unit[b].parent / "eval_homography_identified"
+        evaluations["homography_identified", b] = ["homography", "--build", str(unit[b])]
+        for (kind, built, seed), run_dir in runs.items():
+            if built in (b, None) and (kind != "distribution" or b in UNSEEN_BY_DISTRIBUTION):
+                scores[(kind, seed), b] = unit[b].parent / f"eval_{kind}_seed{seed}"
+                evaluations[(kind, seed), b] = [f"ppo:{run_dir}", *head]
+    run_all(
+        {
+            str(key): dijit("evaluate", "--policy", *args, *SCORING, "--out", str(scores[key]))
+            for key, args in evaluations.items()
+        },
+        work,
+    )
 
-def unit_agents(work: Path, builds=BUILDS, timesteps: int = TIMESTEPS) -> dict:
-    """figures.py's section: every unit's result; the distribution's agent trained once."""
-    env, distribution_run = cli_env(work), work / "distribution_agent"
-    out = {"timesteps": timesteps, "builds": {}}
-    if any(b in UNSEEN_BY_DISTRIBUTION for b in builds):
-        train = dijit("train", *agent(timesteps), "--builds", "distribution", "--out", str(distribution_run))
-        out["distribution_train_wall_s"] = run(train, env)
-    for build in builds:
-        out["builds"][str(build)] = unit_result(build, work / f"build{build}", distribution_run, timesteps, env)
+    out = {"timesteps": timesteps, "seeds": list(seeds), "builds": {}}
+    for b in builds:
+        r = {
+            "calibrate_s": cal_s[f"calibrate {b}"],
+            "identify_s": identify_s[f"identify {b}"],
+            "homography": {cam: {"primary_mean_deg": v} for cam, v in primary(scores["homography", b]).items()},
+            "homography_identified": {
+                cam: {"primary_mean_deg": v} for cam, v in primary(scores["homography_identified", b]).items()
+            },
+        }
+        for kind in ("unit", "true", "distribution"):
+            per_seed = {str(s): primary(scores[(kind, s), b]) for s in seeds if ((kind, s), b) in scores}
+            if per_seed:
+                r[f"{kind}_agent"] = over_seeds(per_seed)
+        r["homography_identified_minus_true_deg"] = per_eye(r["homography_identified"], r["homography"], operator.sub)
+        r["unit_agent_below_homography"] = per_eye(r["unit_agent"], r["homography"], share_below)
+        r["unit_agent_over_true_agent"] = per_eye(r["unit_agent"], r["true_agent"], operator.truediv)
+        if "distribution_agent" in r:
+            r["unit_agent_below_distribution_agent"] = per_eye(r["unit_agent"], r["distribution_agent"], share_below)
+        out["builds"][str(b)] = r
+    out["train_wall_s"] = train_s
     out["command"] = (
         f"per build N: dijit calibrate --build-seed N --landing-approach {LANDING_APPROACH_DEG} "
-        f"--image-size {SWEEP_SIZE}; dijit identify; dijit train --agent features --no-imu --build unit.json "
-        f"--build-spread 1 (and --build-seed N; and --builds distribution) --timesteps {timesteps} "
-        "--set eval_freq=0; dijit evaluate --policy P --build-seed N --repeatability 0 0 (and the homography "
-        "with --build unit.json)"
+        f"--image-size {SWEEP_SIZE}; dijit identify; dijit train --agent features --no-imu --seed S "
+        f"--timesteps {timesteps} --set eval_freq=0 with --build unit.json --build-spread 1, with --build-seed N "
+        "and with --builds distribution; dijit evaluate --policy P --build-seed N --repeatability 0 0 "
+        "(and the homography with --build unit.json)"
     )
     return out
+
+
+def _ints(text: str, what: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        values = []
+    if not values or any(v < 0 for v in values):
+        raise ValueError(f"{what} takes integers >= 0, comma-separated, got {text!r}")
+    return values
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, required=True, help="calibrations, build files, runs and reports go here")
     parser.add_argument("--builds", default=",".join(map(str, BUILDS)), help="comma-separated build seeds")
+    parser.add_argument("--seeds", default=",".join(map(str, SEEDS)), help="comma-separated training seeds")
     parser.add_argument("--timesteps", type=int, default=TIMESTEPS, help=f"per agent (default {TIMESTEPS})")
     parser.add_argument("--out", type=Path, default=None, help="write the JSON here (default: print it)")
     args = parser.parse_args(argv)
     try:
-        builds = [int(b) for b in args.builds.split(",") if b.strip()]
-        if not builds or any(b < 0 for b in builds):
-            raise ValueError
-    except ValueError:
-        print(f"unit_agents.py: --builds takes build seeds >= 0, comma-separated, got {args.builds!r}", file=sys.stderr)
+        builds, seeds = _ints(args.builds, "--builds"), _ints(args.seeds, "--seeds")
+        if args.timesteps < 1:
+            raise ValueError(f"--timesteps takes an integer >= 1, got {args.timesteps}")
+    except ValueError as e:
+        print(f"unit_agents.py: {e}", file=sys.stderr)
         return 2
-    args.work.mkdir(parents=True, exist_ok=True)
-    if args.timesteps < 1:
-        print(f"unit_agents.py: --timesteps takes an integer >= 1, got {args.timesteps}", file=sys.stderr)
-        return 2
-    write_json(unit_agents(args.work, builds, args.timesteps), args.out)
+    write_json(unit_agents(args.work, builds, seeds, args.timesteps), args.out)
     return 0
 
 
