@@ -11,8 +11,20 @@ import platform
 from pathlib import Path
 
 
+def cpu_model() -> str | None:
+    """The CPU's model name (Linux), or None."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return None
+
+
 def machine_info(**extra) -> dict:
-    """Python, CPUs, platform, MuJoCo and the 1-minute load average now, plus `extra`."""
+    """Python, CPUs (count, model, numpy's SIMD level: it decides last bits), platform, MuJoCo and
+    the 1-minute load average now, plus `extra`."""
     try:
         load = round(os.getloadavg()[0], 2)
     except OSError:
@@ -23,6 +35,13 @@ def machine_info(**extra) -> dict:
         "platform": platform.platform(),
         "load_average_1min_at_start": load,
     }
+    info["cpu_model"] = cpu_model()
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__
+
+        info["numpy_simd"] = [k for k in ("X86_V2", "X86_V3", "X86_V4") if __cpu_features__.get(k)]
+    except ImportError:
+        pass
     try:
         import mujoco
 

@@ -89,6 +89,26 @@ DIGESTS = {
     "head_both": "c946aa07da9863d3f0c938c038f1571381fb7dd215528236646b94a27d07c34b",
 }
 
+# The same episodes, the same code, on a machine whose CPU lacks AVX-512 (an AMD EPYC, numpy's
+# X86_V3 kernels; MuJoCo 4.1.0 and 4.2.0 alike): commit 5fc9177, which gave DIGESTS on the machines
+# of earlier sessions, gives these here. numpy picks its SIMD kernels (sin, exp and the like) when
+# it loads, by what the CPU has, and their last bits can differ between such kernels; the physics
+# carries a last bit on (the likely cause). A seeded episode is bit for bit the same on one kind of machine.
+DIGESTS_AVX2 = {
+    "fixation_always": "0af9511803f4a8bcea5de99e4c4070552ee77bc563914cb70fecee1b8d701a6e",
+    "fixation_both": "925f0a97b39fea8439296e0c1f1c85e1387b6fc4072b583d0d7f6bb8edd38de2",
+    "fixation_features": "ce71e141a7487b80ace5c03c0120e700dc7cd6def3c6f4dc19a30c0fbc5c26e5",
+    "fixation_hold_one_eye": "6c461defb9e637e95d277b6a13e80fc010e6cda44716c861876ef871b2219c56",
+    "fixation_neck_absolute": "fd971753807285d4ea4b3178021ddd2be94564952c73bd88cbe2b293f280c81f",
+    "fixation_never": "8123e80a4aaabf60653456f344c2a0b4b49d7a4e3a11da68b890fc490e77ae99",
+    "fixation_nominal_threshold": "fc71ce8ecc5ca0f7762b378f2e4c61f71582ca5d893c41501f396118e5407b90",
+    "fixation_pixels": "d94c42a0ff2a154c68265a7ad46525e841932038128509fbd7b59163efe3ba96",
+    "fixation_targets": "1285177c06b9a5cfb0bd979e43516819af3709d3715ea8d31a86ac56081904b5",
+    "frames_features": "58c4c849f9f96d54a39f5fd578699262015fd4398d17215b4db839ac8acedcb9",
+    "frames_pixels": "7a4df54a803eff72cdd5579c046c666ad7ea8a9f3fcf71166f5da4a68285f4fd",
+    "head_both": "faae291a95bbf2e8e7558dec6a3f6b962b97474d8d1f146143b15f4e62bf7110",
+}
+
 
 def _feed(h, value) -> None:
     """Hash `value` unambiguously: type tags, sorted dict keys, raw array bytes."""
@@ -148,7 +168,16 @@ def test_seeded_episodes_match_the_recorded_digests(name):
         f"the digests were recorded on twin version {RECORDED_TWIN_VERSION}, this is {TWIN_VERSION}: "
         "re-record them (python tests/test_env_digests.py) and say so in the commit"
     )
-    assert digest(name) == DIGESTS[name]
+    got = digest(name)
+    assert got in (DIGESTS[name], DIGESTS_AVX2[name]), (
+        f"{name}: {got} is neither machine kind's recorded digest (numpy's CPU features here: {_cpu_features()})"
+    )
+
+
+def _cpu_features() -> str:
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    return " ".join(k for k, v in __cpu_features__.items() if v and k.startswith(("AVX", "X86_V")))
 
 
 if __name__ == "__main__":
