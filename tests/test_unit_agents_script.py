@@ -1,0 +1,53 @@
+"""benchmarks/unit_agents.py (figures.py's unit_agents section): bad options refused before any
+work, which runs count as finished, and the figures taken over seeds. The section itself runs
+in tests/test_figures.py's slow fresh run."""
+
+import json
+
+import pytest
+
+from conftest import load_benchmark
+
+unit_agents = load_benchmark("unit_agents")
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--builds", "0,x"], "--builds takes integers >= 0"),
+        (["--builds", ""], "--builds takes integers >= 0"),
+        (["--seeds", "-1"], "--seeds takes integers >= 0"),
+        (["--timesteps", "0"], "--timesteps takes an integer >= 1"),
+    ],
+)
+def test_bad_options_are_refused_in_one_line_before_any_work(argv, message, tmp_path, capsys):
+    work = tmp_path / "work"
+    assert unit_agents.main(["--work", str(work), *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+    assert not work.exists()
+
+
+def test_only_a_run_whose_training_ended_counts_as_finished(tmp_path):
+    run = tmp_path / "run"
+    assert not unit_agents.finished(run)
+    run.mkdir()
+    (run / "config.json").write_text("{not json")
+    assert not unit_agents.finished(run)
+    (run / "config.json").write_text(json.dumps({"summary": {"status": "training"}}))
+    assert not unit_agents.finished(run)
+    (run / "config.json").write_text(json.dumps({"summary": {"status": "done"}}))
+    assert unit_agents.finished(run)
+
+
+def test_figures_over_seeds_and_against_each_other():
+    per_seed = {"0": {"left": 0.7, "right": 0.9}, "1": {"left": 0.8, "right": 0.9}}
+    over = unit_agents.over_seeds(per_seed)
+    assert over["left"]["primary_mean_deg"] == pytest.approx(0.75)
+    assert over["left"]["primary_sd_deg"] == pytest.approx(0.0707107, abs=1e-6)
+    assert over["right"]["primary_sd_deg"] == 0.0 and over["left"]["per_seed"] == {"0": 0.7, "1": 0.8}
+    homography = {"left": {"primary_mean_deg": 1.0}, "right": {"primary_mean_deg": 1.2}}
+    below = unit_agents.per_eye(over, homography, unit_agents.share_below)
+    assert below == {"left": pytest.approx(0.25), "right": pytest.approx(0.25)}
+    assert unit_agents.run_name(("unit", 2, 1)) == "unit_build2_seed1"
+    assert unit_agents.run_name(("distribution", None, 0)) == "distribution_seed0"
