@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 import dijit_gym  # noqa: F401  (registers the ids)
+from conftest import numpy_cpu_features
 from dijit_gym.sim import TWIN_VERSION
 
 SMALL = {"image_size": (64, 48), "obs_image_size": (16, 16)}
@@ -170,14 +171,8 @@ def test_seeded_episodes_match_the_recorded_digests(name):
     )
     got = digest(name)
     assert got in (DIGESTS[name], DIGESTS_AVX2[name]), (
-        f"{name}: {got} is neither machine kind's recorded digest (numpy's CPU features here: {_cpu_features()})"
+        f"{name}: {got} is neither machine kind's recorded digest (numpy's CPU features here: {numpy_cpu_features()})"
     )
-
-
-def _cpu_features() -> str:
-    from numpy._core._multiarray_umath import __cpu_features__
-
-    return " ".join(k for k, v in __cpu_features__.items() if v and k.startswith(("AVX", "X86_V")))
 
 
 if __name__ == "__main__":

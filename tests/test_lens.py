@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from conftest import numpy_cpu_features
 from dijit_gym.camera_model import NO_DISTORTION, CameraIntrinsics, angle_from_center
 from dijit_gym.head import CAMERAS
 from dijit_gym.markers import BOARD, board_corners_local, charuco_board, detect_target
@@ -249,11 +250,13 @@ def _rollout_digest(obs_mode: str, build, steps: int = 4) -> str:
 # before lens distortion existed, with that checkout first on PYTHONPATH (same venv). The nominal
 # build is the same unit in every twin version; seeded builds draw their lenses since version 1
 # (their episodes are held by tests/test_env_digests.py).
-PRISTINE_NOMINAL_FEATURES = "ed1dcc547feb0a9d"
+# The second: the same code on a CPU without AVX-512 (tests/test_env_digests.py, DIGESTS_AVX2).
+PRISTINE_NOMINAL_FEATURES = ("ed1dcc547feb0a9d", "06eb857bbe3de0c0")
 
 
 def test_the_nominal_build_without_distortion_rolls_out_as_before_lenses_existed():
-    assert _rollout_digest("features", "nominal") == PRISTINE_NOMINAL_FEATURES
+    got = _rollout_digest("features", "nominal")
+    assert got in PRISTINE_NOMINAL_FEATURES, f"{got}: numpy's CPU features here: {numpy_cpu_features()}"
 
 
 def test_the_naive_controller_undoes_the_lens(lens_intrinsics):

@@ -8,7 +8,7 @@ import hashlib
 import numpy as np
 import pytest
 
-from conftest import motor_vector
+from conftest import motor_vector, numpy_cpu_features
 from dijit_gym.head import MOTOR_HI, MOTOR_HOME, MOTOR_INDEX, MOTOR_LO, MOTORS, N_MOTORS
 from dijit_gym.sim import BuildParams, SimHead
 from dijit_gym.sim.build import LOAD_EFFECT_RANGES, OVERSHOOT_FACTOR_MAX, OVERSHOOT_KNOT_DEG, motor_kind, per_motor
@@ -20,7 +20,8 @@ LEFT_PAN, LEFT_TILT = MOTOR_INDEX["left_pan"], MOTOR_INDEX["left_tilt"]
 # effects existed (twin version 0) with `BuildParams.nominal().build_id` and, with both tick loops,
 # `_rollout_digest(...)` (commit a1c4d37, MuJoCo wheel of the project's venv, x86-64).
 NOMINAL_ID = "nominal-416cbb4d22"
-NOMINAL_ROLLOUT_DIGEST = "481470ad01d25142"
+# The second: the same code on a CPU without AVX-512 (tests/test_env_digests.py, DIGESTS_AVX2).
+NOMINAL_ROLLOUT_DIGESTS = ("481470ad01d25142", "8515f1834e9d2def")
 
 
 def _rollout_digest(tick_loop: str) -> str:
@@ -61,7 +62,8 @@ NEEDS_KERNEL = pytest.mark.skipif(not c_kernel_available(), reason="the C tick l
 
 @pytest.mark.parametrize("tick_loop", ["python", pytest.param("c", marks=NEEDS_KERNEL)])
 def test_the_nominal_build_moves_as_in_twin_version_0(tick_loop):
-    assert _rollout_digest(tick_loop) == NOMINAL_ROLLOUT_DIGEST
+    got = _rollout_digest(tick_loop)
+    assert got in NOMINAL_ROLLOUT_DIGESTS, f"{got}: numpy's CPU features here: {numpy_cpu_features()}"
 
 
 def test_switching_an_effect_on_changes_the_build_id():
