@@ -20,9 +20,9 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
   trained on build 0 and scored, with its checkpoints, beside the task's baseline on the same 20
   seeded episodes; draws docs/task_learning_curves.png.
 - unit_agents: the twin of one unit through the CLI (`benchmarks/unit_agents.py`): builds 0-2
-  calibrated with a second approach and identified; per build an agent trained on the identified
-  twin and one on the true build, scored on the true build beside the homography calibrated
-  there and on the identified twin, and on build 0 beside an agent trained over builds 1-16.
+  calibrated with a second approach and identified; per build agents trained on the identified
+  twin and on the true build (three seeds each), scored on the true build beside the homography
+  calibrated there and on the identified twin, and on build 0 beside agents trained over builds 1-16.
 - demo: the wall time of `dijit demo` (set-up excluded) and of its parts.
 - hardware_link: the README's hardware example as written: `dijit emulator --build 3` in its own
   process, then `dijit calibrate` and `dijit evaluate --backend hardware --cameras twin` over its pty.
@@ -45,7 +45,7 @@ its load: their bands are wide and the file records the machine.
 
 Run: `MUJOCO_GL=egl python benchmarks/figures.py [--only SECTION[,SECTION]] [--out FILE]`
 (default out: benchmarks/results/figures.json; all sections take 7-9 hours on 2 cores,
-the PPO trainings most of it: tasks_ppo about 2 h, pixels_ppo 3-4 h, unit_agents 0.5-1.5 h).
+the PPO trainings most of it: tasks_ppo about 2 h, pixels_ppo 3-4 h, unit_agents 0.6-3 h).
 """
 
 from __future__ import annotations

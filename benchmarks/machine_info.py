@@ -22,6 +22,16 @@ def cpu_model() -> str | None:
     return None
 
 
+def numpy_simd() -> list[str]:
+    """numpy's x86-64 SIMD levels on this CPU (X86_V4: AVX-512); the kernels it picks by them
+    decide the last bits of its results."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__
+    except ImportError:
+        return []
+    return [k for k in ("X86_V2", "X86_V3", "X86_V4") if __cpu_features__.get(k)]
+
+
 def machine_info(**extra) -> dict:
     """Python, CPUs (count, model, numpy's SIMD level: it decides last bits), platform, MuJoCo and
     the 1-minute load average now, plus `extra`."""
@@ -36,12 +46,7 @@ def machine_info(**extra) -> dict:
         "load_average_1min_at_start": load,
     }
     info["cpu_model"] = cpu_model()
-    try:
-        from numpy._core._multiarray_umath import __cpu_features__
-
-        info["numpy_simd"] = [k for k in ("X86_V2", "X86_V3", "X86_V4") if __cpu_features__.get(k)]
-    except ImportError:
-        pass
+    info["numpy_simd"] = numpy_simd()
     try:
         import mujoco
 

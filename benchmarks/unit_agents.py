@@ -81,11 +81,18 @@ def run_all(cmds: dict[str, list[str]], work: Path, workers: int = WORKERS) -> d
 
 
 def finished(run_dir: Path) -> bool:
-    """A run folder whose training ended (`dijit train` renames DIR.partial to DIR when done)."""
-    try:
-        return json.loads((run_dir / "config.json").read_text())["summary"]["status"] == "done"
-    except (OSError, KeyError, TypeError, json.JSONDecodeError):
+    """A run folder whose training ended on this twin version (`dijit train` renames DIR.partial
+    to DIR when done; an agent of another twin would be refused when scored)."""
+    from agents.config import read_config_file
+    from dijit_gym import TWIN_VERSION
+
+    if not (run_dir / "config.json").is_file():
         return False
+    try:
+        _, summary = read_config_file(run_dir / "config.json")
+    except ValueError:
+        return False
+    return summary.get("status") == "done" and summary.get("twin_version") == TWIN_VERSION
 
 
 def primary(report_dir: Path) -> dict:

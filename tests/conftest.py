@@ -13,14 +13,6 @@ import pytest  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def numpy_cpu_features() -> str:
-    """numpy's SIMD levels on this CPU: which of two kinds of machine the bit-for-bit digests of
-    a rollout were recorded on (AVX-512 or not; tests/test_env_digests.py says why)."""
-    from numpy._core._multiarray_umath import __cpu_features__
-
-    return " ".join(k for k, v in __cpu_features__.items() if v and k.startswith(("AVX", "X86_V")))
-
-
 def load_benchmark(name: str):
     """benchmarks/NAME.py as a module (the folder is not a package; its scripts import each other
     by name, which they arrange themselves)."""
@@ -30,6 +22,12 @@ def load_benchmark(name: str):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def numpy_cpu_features() -> str:
+    """numpy's SIMD levels on this CPU (benchmarks/machine_info.py): which of two kinds of machine
+    a rollout's bit-for-bit digest was recorded on (X86_V4, AVX-512, or not; tests/test_env_digests.py)."""
+    return " ".join(load_benchmark("machine_info").numpy_simd()) or "unknown"
 
 
 # report.json's per-eye, per-phase fields, as issue 3 lists them.

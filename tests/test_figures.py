@@ -90,7 +90,7 @@ def test_baselines_alone_are_refused_where_there_is_no_recorded_section_of_this_
 @pytest.mark.parametrize(
     "section",
     # tasks_ppo trains three agents of 0.3-1M steps (about 2 h on 2 cores), pixels_ppo six pixels
-    # agents of 100k saccades (about 3-4 h), unit_agents seven features agents of 100k (0.5-1.5 h)
+    # agents of 100k saccades (about 3-4 h), unit_agents 21 features agents of 100k (0.6-3 h)
     [
         pytest.param(s, marks=pytest.mark.timeout(14400)) if s in ("tasks_ppo", "pixels_ppo", "unit_agents") else s
         for s in figures.SECTIONS

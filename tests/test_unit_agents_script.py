@@ -2,8 +2,6 @@
 work, which runs count as finished, and the figures taken over seeds. The section itself runs
 in tests/test_figures.py's slow fresh run."""
 
-import json
-
 import pytest
 
 from conftest import load_benchmark
@@ -28,15 +26,22 @@ def test_bad_options_are_refused_in_one_line_before_any_work(argv, message, tmp_
     assert not work.exists()
 
 
-def test_only_a_run_whose_training_ended_counts_as_finished(tmp_path):
+def test_only_a_run_whose_training_ended_on_this_twin_counts_as_finished(tmp_path):
+    import agents
+    from agents.config import save_config
+    from dijit_gym import TWIN_VERSION
+
     run = tmp_path / "run"
     assert not unit_agents.finished(run)
     run.mkdir()
     (run / "config.json").write_text("{not json")
     assert not unit_agents.finished(run)
-    (run / "config.json").write_text(json.dumps({"summary": {"status": "training"}}))
+    config = agents.preset("features")
+    save_config(config, run / "config.json", summary={"status": "training"})
     assert not unit_agents.finished(run)
-    (run / "config.json").write_text(json.dumps({"summary": {"status": "done"}}))
+    save_config(config, run / "config.json", summary={"status": "done", "twin_version": TWIN_VERSION - 1})
+    assert not unit_agents.finished(run)  # an agent of another twin: trained again
+    save_config(config, run / "config.json", summary={"status": "done"})
     assert unit_agents.finished(run)
 
 
