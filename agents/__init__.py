@@ -1,6 +1,6 @@
 """PPO fixation agents for DIJIT (stable-baselines3): train, save, load, predict.
 
-- `train(config, out_dir)`: SB3's PPO on `Dijit/Fixation-v2` (agents/train.py); `dijit train`.
+- `train(config, out_dir)`: SB3's PPO on `Dijit/Fixation-v3` (agents/train.py); `dijit train`.
 - `load_policy(path, env)`: a trained agent as a `predict()` policy for the evaluation harness.
 - `dijit train --engine rllib`: the same agents trained with Ray RLlib (agents/rllib_train.py, the
   `scale` extra), loaded by `agents.rllib_policy.load_rllib_policy` (`--policy rllib:PATH`).

@@ -106,8 +106,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "train",
         help="train a PPO agent (stable-baselines3, or Ray RLlib with --engine rllib) on a task",
-        description="Train PPO on Dijit/Fixation-v2 (--task pursuit, stabilize or search: Dijit/Pursuit-v2, "
-        "Dijit/Stabilize-v2, Dijit/Search-v2; --env: any Dijit/* id) and "
+        description="Train PPO on Dijit/Fixation-v3 (--task pursuit, stabilize or search: Dijit/Pursuit-v3, "
+        "Dijit/Stabilize-v3, Dijit/Search-v3; --env: any Dijit/* id) and "
         "save model.zip, vecnormalize.pkl and config.json (--engine rllib: policy.pt and config.json) in --out. "
         "Defaults: the preset of --agent and --task (agents/presets.py, docs/agents.md).",
     )
@@ -116,8 +116,8 @@ def register(subparsers) -> None:
         "--task",
         choices=("fixation", "pursuit", "stabilize", "search"),  # agents.presets.PRESET_TASKS (cheap --help)
         default=None,
-        help="the task to train on (default fixation; pursuit: Dijit/Pursuit-v2, stabilize: Dijit/Stabilize-v2, "
-        "search: Dijit/Search-v2; features agent)",
+        help="the task to train on (default fixation; pursuit: Dijit/Pursuit-v3, stabilize: Dijit/Stabilize-v3, "
+        "search: Dijit/Search-v3; features agent)",
     )
     p.add_argument("--engine", choices=("sb3", "rllib"), default="sb3", help="stable-baselines3 (default) or Ray RLlib")
     p.add_argument("--env", default=None, metavar="ID", help="a registered Dijit/* env id (default: the task's env)")

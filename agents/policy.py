@@ -1,4 +1,4 @@
-"""A trained agent as a `predict()` policy on a plain `Dijit/Fixation-v2` env's observations.
+"""A trained agent as a `predict()` policy on a plain `Dijit/Fixation-v3` env's observations.
 
 `load_policy(path, env)` reads the run folder (`model.zip`, `vecnormalize.pkl`, `config.json`),
 refuses a run whose config.json does not say status "done", checks that the agent fits `env`

@@ -57,7 +57,7 @@ def preset(agent: str = "features", *, builds: str = "single", task: str = "fixa
 
 
 def pursuit_preset(agent: str, build_seeds: tuple, task: str = "pursuit") -> AgentConfig:
-    """`Dijit/Pursuit-v2`'s features agent (an untuned starting point: docs/agents.md). It sees its
+    """`Dijit/Pursuit-v3`'s features agent (an untuned starting point: docs/agents.md). It sees its
     last 8 observations (133 ms), since detections arrive late and a velocity needs more than one
     frame; gamma 0.9 since an action shows in the error only after the visual latency; small
     action noise (exp(-2) of 10 deg per tick) for sub-degree tracking."""
@@ -91,14 +91,14 @@ def pursuit_preset(agent: str, build_seeds: tuple, task: str = "pursuit") -> Age
 
 
 def stabilize_preset(agent: str, build_seeds: tuple) -> AgentConfig:
-    """`Dijit/Stabilize-v2`'s features agent: pursuit's (an untuned starting point), since the task
+    """`Dijit/Stabilize-v3`'s features agent: pursuit's (an untuned starting point), since the task
     has the same shape: 60 Hz, 3 s episodes, late detections. The 8 stacked observations give it
     the neck's commanded velocity (neck motors in `motors`) and the IMUs' rates beside them."""
     return pursuit_preset(agent, build_seeds, task="stabilize")
 
 
 def search_preset(agent: str, build_seeds: tuple) -> AgentConfig:
-    """`Dijit/Search-v2`'s features agent (an untuned starting point): saccade-level steps of the
+    """`Dijit/Search-v3`'s features agent (an untuned starting point): saccade-level steps of the
     neck and the eyes, at most 30 deg each; the last 4 observations, so that it can tell where it
     has already looked; gamma 0.95 over episodes of up to 24 saccades."""
     if agent != "features":

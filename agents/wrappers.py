@@ -63,7 +63,7 @@ def scaled_feature_space(keys: tuple[str, ...] = FEATURE_KEYS) -> spaces.Dict:
 
 
 class ScaledFeatures(gym.ObservationWrapper):
-    """The features agent's view: `scale_features` of a features-mode `Dijit/Fixation-v2`."""
+    """The features agent's view: `scale_features` of a features-mode `Dijit/Fixation-v3`."""
 
     def __init__(self, env: gym.Env, keys: tuple[str, ...] = FEATURE_KEYS):
         super().__init__(env)

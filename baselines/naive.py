@@ -61,7 +61,7 @@ class NaiveSaccadePolicy(SaccadePolicy):
 
     @classmethod
     def from_env(cls, env, **kwargs) -> NaiveSaccadePolicy:
-        """For a `Dijit/Fixation-v2` env: its action mapping and the head's nominal intrinsics."""
+        """For a `Dijit/Fixation-v3` env: its action mapping and the head's nominal intrinsics."""
         base = env.unwrapped
         intrinsics = {cam: base.head.intrinsics(cam) for cam in CAMERAS}
         return cls(base.action_mapping, intrinsics, **kwargs)

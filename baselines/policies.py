@@ -28,14 +28,14 @@ def random(env, arg=None, *, seed: int = 0, **_):
 
 
 def homography_pursuit(env, arg=None, *, calibration_path=None, progress: bool = True, **_):
-    """`Dijit/Pursuit-v2`: the homography map with latency compensation and velocity feed-forward."""
+    """`Dijit/Pursuit-v3`: the homography map with latency compensation and velocity feed-forward."""
     from baselines.homography.pursuit import HomographyPursuitPolicy
 
     return HomographyPursuitPolicy.from_env(env, path=calibration_path, progress=progress)
 
 
 def homography_stabilize(env, arg=None, *, calibration_path=None, progress: bool = True, **_):
-    """`Dijit/Stabilize-v2`: counter-rotation from the neck commands and IMUs through the calibrated
+    """`Dijit/Stabilize-v3`: counter-rotation from the neck commands and IMUs through the calibrated
     map, with delayed visual correction."""
     from baselines.homography.stabilize import HomographyStabilizePolicy
 
@@ -43,7 +43,7 @@ def homography_stabilize(env, arg=None, *, calibration_path=None, progress: bool
 
 
 def homography_search(env, arg=None, *, calibration_path=None, progress: bool = True, **_):
-    """`Dijit/Search-v2`: a scripted scan of the neck, then homography saccades once the marker is seen."""
+    """`Dijit/Search-v3`: a scripted scan of the neck, then homography saccades once the marker is seen."""
     from baselines.homography.search import HomographySearchPolicy
 
     return HomographySearchPolicy.from_env(env, path=calibration_path, progress=progress)

@@ -4,8 +4,8 @@ from gymnasium.envs.registration import register
 
 __version__ = "0.1.0"
 
-TWIN_VERSION = 2
-"""The twin's behaviour version; the `-vN` of the env ids (`Dijit/Fixation-v2`) is the same number.
+TWIN_VERSION = 3
+"""The twin's behaviour version; the `-vN` of the env ids (`Dijit/Fixation-v3`) is the same number.
 
 Bump it, together with the env ids (and the env docstring's version history), for any change in
 what the twin does with valid input: servo, linkage, build draws, optics, detection, target

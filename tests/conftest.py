@@ -30,6 +30,13 @@ def numpy_cpu_features() -> str:
     return " ".join(load_benchmark("machine_info").numpy_simd()) or "unknown"
 
 
+def machine_kind() -> str:
+    """numpy's top x86-64 SIMD level here (X86_V4, X86_V3, ...; 'unknown' elsewhere): the kind of
+    machine whose rollout digests a test holds this one to."""
+    simd = load_benchmark("machine_info").numpy_simd()
+    return simd[-1] if simd else "unknown"
+
+
 # report.json's per-eye, per-phase fields, as issue 3 lists them.
 REPORT_SUMMARY_KEYS = (
     "mean_deg",
@@ -82,7 +89,7 @@ def pursuit_calibration(tmp_path_factory):
     from baselines.homography.calibration import CalibrationConfig, calibrate
     from baselines.homography.calibration_file import save_calibration
 
-    env = gym.make("Dijit/Pursuit-v2")
+    env = gym.make("Dijit/Pursuit-v3")
     try:
         cal = calibrate(
             env.unwrapped.head, CalibrationConfig(pan_range=(-30, 30), tilt_range=(-10, 10)), progress=False

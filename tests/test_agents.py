@@ -17,7 +17,7 @@ from agents.presets import tiny  # noqa: E402
 
 
 def _env(obs_mode="features", **kwargs):
-    return gym.make("Dijit/Fixation-v2", obs_mode=obs_mode, build_seed=0, **kwargs)
+    return gym.make("Dijit/Fixation-v3", obs_mode=obs_mode, build_seed=0, **kwargs)
 
 
 def _observations(env, n=6, seed=3):
@@ -304,7 +304,7 @@ def test_a_pursuit_agent_trains_from_its_preset_and_acts_with_the_history_it_tra
     assert summary["status"] == "done"
     saved = json.loads((tmp_path / "config.json").read_text())
     assert (saved["task"], saved["history"]) == ("pursuit", 8)
-    env = gym.make("Dijit/Pursuit-v2", build_seed=0)
+    env = gym.make("Dijit/Pursuit-v3", build_seed=0)
     wrapped = make_env(config, 0)
     try:
         policy = load_policy(tmp_path, env)
@@ -346,7 +346,7 @@ def test_bad_task_configs_are_refused(make, match):
 
 
 def test_a_stabilize_agent_trains_from_its_preset_and_acts_on_its_env(tmp_path):
-    """`dijit train --task stabilize`'s preset, tiny: it trains on Dijit/Stabilize-v2, its config
+    """`dijit train --task stabilize`'s preset, tiny: it trains on Dijit/Stabilize-v3, its config
     says so, and the loaded policy drives the eyes of a stabilize env (the neck stays the task's)."""
     from agents.train import train
 
@@ -355,7 +355,7 @@ def test_a_stabilize_agent_trains_from_its_preset_and_acts_on_its_env(tmp_path):
     summary = train(config, tmp_path, progress_bar=False, tensorboard=False)
     assert summary["status"] == "done"
     assert json.loads((tmp_path / "config.json").read_text())["task"] == "stabilize"
-    env = gym.make("Dijit/Stabilize-v2", build_seed=0)
+    env = gym.make("Dijit/Stabilize-v3", build_seed=0)
     try:
         policy = load_policy(tmp_path, env)
         obs, _ = env.reset(seed=1)
@@ -371,14 +371,14 @@ def test_a_stabilize_agent_trains_from_its_preset_and_acts_on_its_env(tmp_path):
 
 
 def test_a_search_agent_trains_from_its_preset_and_drives_neck_and_eyes(tmp_path):
-    """`dijit train --task search`'s preset, tiny: it trains on Dijit/Search-v2 (7 motors, saccade
+    """`dijit train --task search`'s preset, tiny: it trains on Dijit/Search-v3 (7 motors, saccade
     steps) and the loaded policy acts on a search env."""
     from agents.train import train
 
     config = tiny(preset("features", task="search"), timesteps=32)
     assert (config.task, config.history, config.env_kwargs) == ("search", 4, {"max_delta_deg": 30.0})
     assert train(config, tmp_path, progress_bar=False, tensorboard=False)["status"] == "done"
-    env = gym.make("Dijit/Search-v2", build_seed=0)
+    env = gym.make("Dijit/Search-v3", build_seed=0)
     try:
         policy = load_policy(tmp_path, env)
         obs, _ = env.reset(seed=1)

@@ -79,7 +79,7 @@ def _pinhole(seed: int):
 
 
 def test_the_floor_draws_the_frame_the_env_draws_before_its_lens_remap():
-    env = gym.make("Dijit/Fixation-v2", obs_mode="pixels", build=1)  # a distorting lens
+    env = gym.make("Dijit/Fixation-v3", obs_mode="pixels", build=1)  # a distorting lens
     try:
         env.reset(seed=0)
         head, size = env.unwrapped.head, env.unwrapped.obs_image_size
@@ -91,7 +91,7 @@ def test_the_floor_draws_the_frame_the_env_draws_before_its_lens_remap():
 
 
 def test_the_render_floor_has_the_envs_settings_and_draws_the_envs_picture():
-    env = gym.make("Dijit/Fixation-v2", obs_mode="pixels", build=_pinhole(1))
+    env = gym.make("Dijit/Fixation-v3", obs_mode="pixels", build=_pinhole(1))
     try:
         env.reset(seed=0)
         head = env.unwrapped.head
@@ -128,16 +128,16 @@ def test_bench_sets_each_task_env_beside_the_frame_level_fixation_env(monkeypatc
     result = json.loads(capsys.readouterr().out)
     tasks = result["tasks"]
     assert tasks["reference"] == tasks["fixation_frames"]["env_id"] and "FixationFrames" in tasks["reference"]
-    assert tasks["pursuit"]["env_id"] == "Dijit/Pursuit-v2" and tasks["detector"] == "projection"
+    assert tasks["pursuit"]["env_id"] == "Dijit/Pursuit-v3" and tasks["detector"] == "projection"
     pursuit = tasks["pursuit"]
     assert pursuit["vs_fixation_frames"] == pytest.approx(
         pursuit["env_steps_per_s"] / tasks["fixation_frames"]["env_steps_per_s"]
     )
     assert len(pursuit["vs_fixation_frames_rounds"]) == 7 and result["pass"]["pursuit_vs_fixation_frames"] is False
     assert benchmark.task_env_ids() == {
-        "pursuit": "Dijit/Pursuit-v2",
-        "search": "Dijit/Search-v2",
-        "stabilize": "Dijit/Stabilize-v2",
+        "pursuit": "Dijit/Pursuit-v3",
+        "search": "Dijit/Search-v3",
+        "stabilize": "Dijit/Stabilize-v3",
     }
     assert (pursuit["unit"], tasks["search"]["unit"]) == ("steps", "ticks")  # search: a step is a saccade
     assert tasks["search"]["vs_fixation_frames"] == pytest.approx(

@@ -14,7 +14,7 @@ from dijit_gym.envs.dijit_env import DijitEnv
 
 @pytest.fixture(scope="module")
 def env():
-    e = gym.make("Dijit/Fixation-v2", build=1)
+    e = gym.make("Dijit/Fixation-v3", build=1)
     yield e
     e.close()
 
@@ -22,10 +22,10 @@ def env():
 @pytest.mark.parametrize(
     "env_id,kwargs",
     [
-        ("Dijit/Fixation-v2", {}),
-        ("Dijit/Fixation-v2", {"obs_mode": "both", "action_mode": "absolute", "neck": True}),
-        ("Dijit/FixationFrames-v2", {}),
-        ("Dijit/Head-v2", {"obs_image_size": (64, 48)}),
+        ("Dijit/Fixation-v3", {}),
+        ("Dijit/Fixation-v3", {"obs_mode": "both", "action_mode": "absolute", "neck": True}),
+        ("Dijit/FixationFrames-v3", {}),
+        ("Dijit/Head-v3", {"obs_image_size": (64, 48)}),
     ],
 )
 def test_gymnasium_check_env(env_id, kwargs):
@@ -37,7 +37,7 @@ def test_gymnasium_check_env(env_id, kwargs):
 def test_stable_baselines3_check_env():
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
-    e = gym.make("Dijit/Fixation-v2", obs_mode="both")
+    e = gym.make("Dijit/Fixation-v3", obs_mode="both")
     sb3_check(e.unwrapped, warn=True)
     e.close()
 
@@ -98,7 +98,7 @@ def test_a_good_saccade_scores_better_than_none(env):
 def test_corrective_modes_set_the_episode_length():
     lengths = {}
     for mode in ("never", "always"):
-        e = gym.make("Dijit/Fixation-v2", corrective=mode)
+        e = gym.make("Dijit/Fixation-v3", corrective=mode)
         e.reset(seed=0)
         n, done = 0, False
         while not done:
@@ -110,7 +110,7 @@ def test_corrective_modes_set_the_episode_length():
 
 
 def test_pixel_observations_show_both_eyes_and_render_works():
-    e = gym.make("Dijit/Fixation-v2", obs_mode="pixels", render_mode="rgb_array", image_size=(320, 216))
+    e = gym.make("Dijit/Fixation-v3", obs_mode="pixels", render_mode="rgb_array", image_size=(320, 216))
     obs, _ = e.reset(seed=0)
     assert obs["left"].shape == (84, 84, 3) and obs["left"].dtype == np.uint8
     assert not np.array_equal(obs["left"], obs["right"])
@@ -164,7 +164,7 @@ def test_bad_kwargs_are_rejected_naming_what_is_allowed(kwargs, error):
 
 def test_unknown_kwargs_are_rejected():
     with pytest.raises(TypeError):
-        gym.make("Dijit/Fixation-v2", colour="red")
+        gym.make("Dijit/Fixation-v3", colour="red")
 
 
 def test_bad_reset_options_are_rejected(env):
@@ -190,7 +190,7 @@ def test_docstring_table_matches_the_signature():
 
 def test_vector_envs_sync_and_async():
     for mode in ("sync", "async"):
-        vec = gym.make_vec("Dijit/Fixation-v2", num_envs=2, vectorization_mode=mode)
+        vec = gym.make_vec("Dijit/Fixation-v3", num_envs=2, vectorization_mode=mode)
         obs, _ = vec.reset(seed=0)
         assert obs["target_px"].shape == (2, 2, 2)
         obs, reward, term, trunc, info = vec.step(np.zeros((2, 4), np.float32))
@@ -199,7 +199,7 @@ def test_vector_envs_sync_and_async():
 
 
 def test_head_env_drives_all_motors_and_optics():
-    e = gym.make("Dijit/Head-v2", obs_image_size=(64, 48))
+    e = gym.make("Dijit/Head-v3", obs_image_size=(64, 48))
     obs, _ = e.reset(seed=0)
     action = {"motors": np.zeros(9, np.float32), "optics": np.zeros((2, 6), np.float32)}
     action["motors"][6] = 0.2  # neck pan
@@ -215,8 +215,8 @@ def test_head_env_drives_all_motors_and_optics():
 def test_optics_kwarg_reaches_the_cameras():
     from dijit_gym.head import OpticalSettings
 
-    bright = gym.make("Dijit/Fixation-v2", obs_mode="pixels", optics=OpticalSettings(exposure_ms=20.0))
-    plain = gym.make("Dijit/Fixation-v2", obs_mode="pixels")
+    bright = gym.make("Dijit/Fixation-v3", obs_mode="pixels", optics=OpticalSettings(exposure_ms=20.0))
+    plain = gym.make("Dijit/Fixation-v3", obs_mode="pixels")
     a, _ = bright.reset(seed=0)
     b, _ = plain.reset(seed=0)
     assert a["left"].mean() > b["left"].mean() + 10

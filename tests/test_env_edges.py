@@ -36,7 +36,7 @@ def fixation():
 
 @pytest.fixture(scope="module")
 def head_env():
-    e = gym.make("Dijit/Head-v2", **SMALL)
+    e = gym.make("Dijit/Head-v3", **SMALL)
     e.reset(seed=0)
     yield e
     e.close()
@@ -230,7 +230,7 @@ def test_bad_head_env_actions_are_refused(head_env, part, value):
 # ---- episode ends, close, copies ------------------------------------------------------------
 @pytest.mark.parametrize("corrective,steps", [("never", 1), ("always", 2), ("if_needed", None)])
 def test_a_step_after_termination_asks_for_reset(corrective, steps):
-    e = gym.make("Dijit/Fixation-v2", corrective=corrective, build="nominal").unwrapped  # no TimeLimit
+    e = gym.make("Dijit/Fixation-v3", corrective=corrective, build="nominal").unwrapped  # no TimeLimit
     e.reset(seed=4)
     n, terminated = 0, False
     while not terminated:
@@ -258,7 +258,7 @@ def test_a_step_after_a_failed_reset_asks_for_reset(fixation):
 
 
 def test_frame_control_never_terminates_and_its_time_limit_truncates():
-    e = gym.make("Dijit/FixationFrames-v2", build="nominal")
+    e = gym.make("Dijit/FixationFrames-v3", build="nominal")
     e.reset(seed=0)
     ends = [e.step(np.zeros(4, np.float32))[2:4] for _ in range(60)]
     assert ends[-1] == (False, True) and all(end == (False, False) for end in ends[:-1])
@@ -294,7 +294,7 @@ def test_copying_an_env_is_refused_saying_what_to_do_instead(fixation, how):
 
 
 def test_copying_a_wrapped_env_is_refused_too():
-    e = gym.make("Dijit/Fixation-v2", build="nominal")
+    e = gym.make("Dijit/Fixation-v3", build="nominal")
     with pytest.raises(TypeError, match="cannot be copied or pickled"):
         copy.deepcopy(e)
     e.close()

@@ -21,7 +21,7 @@ SMALL = ProtocolConfig(n_home=6, n_previous=4, repeat_positions=2, repeats=3, se
 
 
 def _run(policy_cls, config=SMALL, build=1):
-    env = gym.make("Dijit/Fixation-v2", build_seed=build, corrective="if_needed")
+    env = gym.make("Dijit/Fixation-v3", build_seed=build, corrective="if_needed")
     try:
         return run_protocol(env, policy_cls.from_env(env), config)
     finally:
@@ -143,7 +143,7 @@ class _FailsAfterFirstReset(gym.Wrapper):
 def test_a_target_placed_before_a_failed_try_is_placed_again_so_the_trial_can_step():
     from dijit_gym.evaluation.protocol import place_target
 
-    env = _FailsAfterFirstReset(gym.make("Dijit/Fixation-v2", build_seed=1))
+    env = _FailsAfterFirstReset(gym.make("Dijit/Fixation-v3", build_seed=1))
     try:
         env.reset(seed=0)
         config = dataclasses.replace(SMALL, placement_retries=3)
@@ -165,7 +165,7 @@ def test_a_target_placed_before_a_failed_try_is_placed_again_so_the_trial_can_st
 def test_a_target_outside_its_amplitude_bin_is_refused_before_it_is_captured():
     from dijit_gym.tasks.fixation import TargetOutsideBin
 
-    env = gym.make("Dijit/Fixation-v2", build_seed=1, head_kwargs={"target_detector": "aruco"})
+    env = gym.make("Dijit/Fixation-v3", build_seed=1, head_kwargs={"target_detector": "aruco"})
     head = env.unwrapped.head
     captures = []
     locate = head.locate_target
@@ -185,7 +185,7 @@ def test_a_target_outside_its_amplitude_bin_is_refused_before_it_is_captured():
 
 @pytest.mark.parametrize("bin_deg", [(6.0, 6.0), (-1.0, 2.0), (0.0, float("inf")), "0-6", (1.0,), {"lo": 1}])
 def test_a_bad_amplitude_bin_gets_a_clear_error(bin_deg):
-    env = gym.make("Dijit/Fixation-v2", build_seed=1)
+    env = gym.make("Dijit/Fixation-v3", build_seed=1)
     try:
         with pytest.raises(ValueError, match="amplitude_bin_deg"):
             env.reset(options={"target": {"amplitude_bin_deg": bin_deg}})

@@ -20,7 +20,7 @@ GRID = CalibrationConfig(pan_range=(-10, 10), tilt_range=(-10, 10))
 
 @pytest.fixture(scope="module")
 def nominal_env():
-    env = gym.make("Dijit/Fixation-v2", build="nominal", head_kwargs=QUIET, corrective="never")
+    env = gym.make("Dijit/Fixation-v3", build="nominal", head_kwargs=QUIET, corrective="never")
     yield env
     env.close()
 

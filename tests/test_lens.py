@@ -227,8 +227,8 @@ def test_zero_distortion_renders_as_before():
 
 
 def _rollout_digest(obs_mode: str, build, steps: int = 4) -> str:
-    """sha256 (16 hex) of a seeded Dijit/Fixation-v2 rollout's observations and rewards."""
-    env = gym.make("Dijit/Fixation-v2", obs_mode=obs_mode, build=build)
+    """sha256 (16 hex) of a seeded Dijit/Fixation-v3 rollout's observations and rewards."""
+    env = gym.make("Dijit/Fixation-v3", obs_mode=obs_mode, build=build)
     digest = hashlib.sha256()
     try:
         obs, _ = env.reset(seed=11)

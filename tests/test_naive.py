@@ -71,7 +71,7 @@ def test_predict_returns_the_naive_command_as_an_action():
 
 def test_signs_match_the_simulated_head():
     """A target right of and below centre needs negative pan (left is positive) and negative tilt."""
-    env = gym.make("Dijit/Fixation-v2", build="nominal", image_size=(320, 216))
+    env = gym.make("Dijit/Fixation-v3", build="nominal", image_size=(320, 216))
     try:
         policy = NaiveSaccadePolicy.from_env(env)
         obs, _ = env.reset(

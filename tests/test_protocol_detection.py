@@ -23,7 +23,7 @@ BLINDING = OpticalSettings(focus_m=0.05)
 
 def _env(detector: str, **kwargs):
     return gym.make(
-        "Dijit/Fixation-v2", build_seed=2, corrective="if_needed", head_kwargs={"target_detector": detector}, **kwargs
+        "Dijit/Fixation-v3", build_seed=2, corrective="if_needed", head_kwargs={"target_detector": detector}, **kwargs
     )
 
 

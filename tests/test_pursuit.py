@@ -1,4 +1,4 @@
-"""`Dijit/Pursuit-v2`: the moving target, the visual latency, the metrics, the docstring's tables,
+"""`Dijit/Pursuit-v3`: the moving target, the visual latency, the metrics, the docstring's tables,
 the clear errors, and the homography-pursuit baseline against holding still."""
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def _run(env, actions=None, *, seed=0, options=None, steps=EPISODE_TICKS):
 
 
 def test_the_registered_id_is_the_pursuit_task_at_60_hz_with_a_3_s_limit(env):
-    assert ENV_ID == "Dijit/Pursuit-v2" and gym.spec(ENV_ID).max_episode_steps == EPISODE_TICKS == 180
+    assert ENV_ID == "Dijit/Pursuit-v3" and gym.spec(ENV_ID).max_episode_steps == EPISODE_TICKS == 180
     assert isinstance(env.unwrapped.task_model, PursuitTask) and env.unwrapped.control == "frame"
     assert env.action_space.shape == (4,)
     _, truncated = _run(env, steps=EPISODE_TICKS)

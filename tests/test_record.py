@@ -50,7 +50,7 @@ def test_the_video_shows_both_eyes_each_tick_with_the_ring_on_the_true_target(tm
     assert frame_size(SIZE) == (frames[0].shape[1], frames[0].shape[0])
     assert not list(out.parent.glob(".*partial*"))  # written beside, renamed into place
     # The same seeded episode again (recording changed nothing in it): where the target truly was.
-    env = gym.make("Dijit/Pursuit-v2", image_size=SIZE, build_seed=0)
+    env = gym.make("Dijit/Pursuit-v3", image_size=SIZE, build_seed=0)
     try:
         policy = make_policy("naive", env, seed=0)
         obs, _ = env.reset(seed=episode_seed(0, 0))
@@ -116,7 +116,7 @@ def test_saccade_steps_last_as_many_frames_as_their_ticks(tmp_path):
     """Search steps by saccades: each step's settled view lasts as many 60 Hz frames as it took ticks."""
     from dijit_gym.recording import record_episodes
 
-    env = gym.make("Dijit/Search-v2", image_size=(64, 48), build_seed=0)
+    env = gym.make("Dijit/Search-v3", image_size=(64, 48), build_seed=0)
     try:
         policy = make_policy("random", env, seed=0)
         video = VideoFile(tmp_path / "search.avi", frame_size((64, 48)))
@@ -145,7 +145,7 @@ def test_a_recording_that_fails_leaves_no_video(tmp_path):
         def predict(self, obs, state=None, episode_start=None, deterministic=True):
             raise RuntimeError("policy broke")
 
-    env = gym.make("Dijit/Stabilize-v2", image_size=(64, 48))
+    env = gym.make("Dijit/Stabilize-v3", image_size=(64, 48))
     try:
         video = VideoFile(tmp_path / "run.mp4", frame_size((64, 48)))
         with pytest.raises(RuntimeError, match="policy broke"):

@@ -1,4 +1,4 @@
-"""`Dijit/Search-v2`: the marker starts out of both views, success ends the episode, the metrics,
+"""`Dijit/Search-v3`: the marker starts out of both views, success ends the episode, the metrics,
 the docstring's tables, the clear errors, and the homography-search baseline against random."""
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def env():
 
 
 def test_the_marker_starts_outside_both_views_within_the_search_range(env):
-    assert ENV_ID == "Dijit/Search-v2" and gym.spec(ENV_ID).max_episode_steps == EPISODE_STEPS == 24
+    assert ENV_ID == "Dijit/Search-v3" and gym.spec(ENV_ID).max_episode_steps == EPISODE_STEPS == 24
     assert env.action_space.shape == (7,) and env.unwrapped.control == "saccade"
     for seed in range(8):
         obs, info = env.reset(seed=seed)

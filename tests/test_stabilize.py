@@ -1,4 +1,4 @@
-"""`Dijit/Stabilize-v2`: the neck perturbation and its speeds, the late detections, the metrics,
+"""`Dijit/Stabilize-v3`: the neck perturbation and its speeds, the late detections, the metrics,
 the docstring's tables, the clear errors, and the homography-stabilize baseline against holding still."""
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def _run(env, actions=None, *, seed=0, options=None, steps=EPISODE_TICKS):
 
 
 def test_the_registered_id_drives_the_neck_by_the_perturbation_whatever_the_action(env):
-    assert ENV_ID == "Dijit/Stabilize-v2" and gym.spec(ENV_ID).max_episode_steps == EPISODE_TICKS == 180
+    assert ENV_ID == "Dijit/Stabilize-v3" and gym.spec(ENV_ID).max_episode_steps == EPISODE_TICKS == 180
     assert isinstance(env.unwrapped.task_model, StabilizeTask) and env.action_space.shape == (4,)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (EPISODE_TICKS, 4)).astype(np.float32)
@@ -265,7 +265,7 @@ def test_the_slip_weight_sets_the_rewards_slip_charge():
 
     rewards = {}
     for weight in (0.0, 0.02):
-        env = gym.make("Dijit/Stabilize-v2", build_seed=0, slip_weight=weight)
+        env = gym.make("Dijit/Stabilize-v3", build_seed=0, slip_weight=weight)
         try:
             env.reset(seed=3)
             total, slips = 0.0, []
@@ -282,4 +282,4 @@ def test_the_slip_weight_sets_the_rewards_slip_charge():
             env.close()
     assert rewards[0.0] > rewards[0.02]  # the same tick, charged its slip or not
     with pytest.raises(ValueError, match="slip_weight"):
-        gym.make("Dijit/Stabilize-v2", build_seed=0, slip_weight=-1.0)
+        gym.make("Dijit/Stabilize-v3", build_seed=0, slip_weight=-1.0)

@@ -49,7 +49,7 @@ def test_a_tiny_run_is_scored_with_its_checkpoints_and_reused(tmp_path, monkeypa
     for folder in (tmp_path / "pursuit" / "checkpoints").iterdir():
         import gymnasium as gym
 
-        env = gym.make("Dijit/Pursuit-v2", build_seed=0)
+        env = gym.make("Dijit/Pursuit-v3", build_seed=0)
         try:
             load_policy(folder, env)  # a checkpoint is a run folder the harness loads
         finally:

@@ -23,7 +23,7 @@ def test_evaluate_pursuit_with_its_baseline_writes_the_report_table_and_plot(tmp
     assert _evaluate(out, "--policy", "baseline", "--calibration", str(pursuit_calibration[1])) == 0
     assert sorted(p.name for p in out.iterdir()) == ["metrics.png", "report.json", "report.md"]
     report = json.loads((out / "report.json").read_text())
-    assert (report["task"], report["policy"], report["env_id"]) == ("pursuit", "homography-pursuit", "Dijit/Pursuit-v2")
+    assert (report["task"], report["policy"], report["env_id"]) == ("pursuit", "homography-pursuit", "Dijit/Pursuit-v3")
     assert report["episodes"] == len(report["records"]) == 2 and report["main_metric"] == "rms_error_deg"
     keys = {key for m in PursuitTask.metrics for key in m.keys()}
     assert set(report["summary"]) == keys and all(set(r["metrics"]) == keys for r in report["records"])
@@ -46,7 +46,7 @@ def test_evaluate_stabilize_with_its_baseline_writes_the_report_table_and_plot(t
     report = json.loads((out / "report.json").read_text())
     assert (report["policy"], report["env_id"], report["main_metric"]) == (
         "homography-stabilize",
-        "Dijit/Stabilize-v2",
+        "Dijit/Stabilize-v3",
         "rms_error_deg",
     )
     assert set(report["summary"]) == {key for m in StabilizeTask.metrics for key in m.keys()}

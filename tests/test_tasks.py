@@ -52,7 +52,7 @@ def test_a_task_of_ones_own_is_composed_into_spaces_observations_and_episodes(mo
 
 
 def test_the_registered_fixation_envs_run_on_the_fixation_task():
-    for env_id in ("Dijit/Fixation-v2", "Dijit/FixationFrames-v2"):
+    for env_id in ("Dijit/Fixation-v3", "Dijit/FixationFrames-v3"):
         env = gym.make(env_id)
         try:
             assert isinstance(env.unwrapped.task_model, FixationTask)

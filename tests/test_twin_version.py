@@ -25,14 +25,14 @@ def test_the_env_ids_carry_the_twin_version():
 
 @pytest.fixture(scope="module")
 def env():
-    env = gym.make("Dijit/Fixation-v2", build_seed=2, corrective="never")
+    env = gym.make("Dijit/Fixation-v3", build_seed=2, corrective="never")
     yield env
     env.close()
 
 
 def test_a_simulated_head_has_the_twin_version_a_hardware_head_none(env):
     head = env.unwrapped.head
-    assert head.twin_version == sim.TWIN_VERSION == 2
+    assert head.twin_version == sim.TWIN_VERSION == 3
     assert sim.twin_version_of(head) == sim.TWIN_VERSION
     assert sim.twin_version_of(object()) is None  # not a simulated head: no twin version
 
@@ -146,7 +146,7 @@ def _edit_agent(agent_dir, tmp_path, edit):
 
 @pytest.fixture(scope="module")
 def agent_env():
-    env = gym.make("Dijit/Fixation-v2", build_seed=0)
+    env = gym.make("Dijit/Fixation-v3", build_seed=0)
     yield env
     env.close()
 

@@ -1,4 +1,4 @@
-"""The homography saccade controller as a stable-baselines3-style policy on `Dijit/Fixation-v2`."""
+"""The homography saccade controller as a stable-baselines3-style policy on `Dijit/Fixation-v3`."""
 
 from __future__ import annotations
 
@@ -65,7 +65,7 @@ class HomographySaccadePolicy(SaccadePolicy):
         config=None,
         **kwargs,
     ) -> HomographySaccadePolicy:
-        """For a `Dijit/Fixation-v2` env: its head's stored calibration (calibrating it if none)."""
+        """For a `Dijit/Fixation-v3` env: its head's stored calibration (calibrating it if none)."""
         base = env.unwrapped
         calibration = calibration or load_or_calibrate(
             base.head, path=path, calibrate_if_missing=calibrate_if_missing, progress=progress, config=config

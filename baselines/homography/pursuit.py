@@ -1,4 +1,4 @@
-"""`homography-pursuit`: the homography controller made to follow a moving target (`Dijit/Pursuit-v2`).
+"""`homography-pursuit`: the homography controller made to follow a moving target (`Dijit/Pursuit-v3`).
 
 Each tick, per eye, the (delayed) detection is mapped through the calibrated homography map to
 the motor state that would have fixated it: the nearest c_k from the eye's state when the frame
@@ -66,7 +66,7 @@ class _EyeTrack:
 
 
 class HomographyPursuitPolicy:
-    """stable-baselines3's `predict()` for `Dijit/Pursuit-v2`; see the module docstring."""
+    """stable-baselines3's `predict()` for `Dijit/Pursuit-v3`; see the module docstring."""
 
     def __init__(self, calibration: Calibration, action_mapping: MotorActionMapping, *, latency_ticks: int):
         if latency_ticks < 0:
@@ -79,14 +79,14 @@ class HomographyPursuitPolicy:
 
     @classmethod
     def from_env(cls, env, *, calibration: Calibration | None = None, path=None, progress: bool = False):
-        """For a `Dijit/Pursuit-v2` env: its head's stored calibration (calibrating it if none)."""
+        """For a `Dijit/Pursuit-v3` env: its head's stored calibration (calibrating it if none)."""
         from baselines.homography.policy import load_or_calibrate
         from dijit_gym.sim import twin_version_of
 
         base = env.unwrapped
         latency = getattr(base.task_model, "latency_ticks", None)
         if base.task != "pursuit" or latency is None:
-            raise ValueError(f"homography-pursuit drives task 'pursuit' (Dijit/Pursuit-v2), not task {base.task!r}")
+            raise ValueError(f"homography-pursuit drives task 'pursuit' (Dijit/Pursuit-v3), not task {base.task!r}")
         calibration = calibration or load_or_calibrate(base.head, path=path, progress=progress)
         calibration.check_matches(base.head.build_id, tuple(base.head.image_size), twin_version_of(base.head))
         return cls(calibration, base.action_mapping, latency_ticks=latency)

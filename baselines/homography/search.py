@@ -1,4 +1,4 @@
-"""`homography-search`: a scripted scan of the neck, then homography saccades (`Dijit/Search-v2`).
+"""`homography-search`: a scripted scan of the neck, then homography saccades (`Dijit/Search-v3`).
 
 Per saccade, from the observation alone:
 - neither eye sees the marker: the eyes go home and the neck steps along `SCAN_PAN_DEG` (out to
@@ -31,7 +31,7 @@ NEAR_DEG = 5.0  # estimate: within this of the image centre an eye saccade reach
 
 
 class HomographySearchPolicy:
-    """stable-baselines3's `predict()` for `Dijit/Search-v2`; see the module docstring."""
+    """stable-baselines3's `predict()` for `Dijit/Search-v3`; see the module docstring."""
 
     def __init__(self, calibration: Calibration, action_mapping: MotorActionMapping, image_size: tuple[int, int]):
         self.calibration = calibration
@@ -42,13 +42,13 @@ class HomographySearchPolicy:
 
     @classmethod
     def from_env(cls, env, *, calibration: Calibration | None = None, path=None, progress: bool = False):
-        """For a `Dijit/Search-v2` env: its head's stored calibration (calibrating it if none)."""
+        """For a `Dijit/Search-v3` env: its head's stored calibration (calibrating it if none)."""
         from baselines.homography.policy import load_or_calibrate
         from dijit_gym.sim import twin_version_of
 
         base = env.unwrapped
         if base.task != "search":
-            raise ValueError(f"homography-search drives task 'search' (Dijit/Search-v2), not task {base.task!r}")
+            raise ValueError(f"homography-search drives task 'search' (Dijit/Search-v3), not task {base.task!r}")
         calibration = calibration or load_or_calibrate(base.head, path=path, progress=progress)
         calibration.check_matches(base.head.build_id, tuple(base.head.image_size), twin_version_of(base.head))
         return cls(calibration, base.action_mapping, tuple(base.head.image_size))

@@ -1,4 +1,4 @@
-"""`homography-stabilize`: counter-rotation of the eyes against the neck (`Dijit/Stabilize-v2`),
+"""`homography-stabilize`: counter-rotation of the eyes against the neck (`Dijit/Stabilize-v3`),
 the vestibulo-ocular reflex made of the head's own parts, through the calibrated homography map.
 
 Per eye and tick, all in the camera's world orientation as its IMU reports it (yaw: pan, pitch:
@@ -53,7 +53,7 @@ IMU_ROW = {"yaw": 2, "pitch": 1}
 
 
 class HomographyStabilizePolicy:
-    """stable-baselines3's `predict()` for `Dijit/Stabilize-v2`; see the module docstring."""
+    """stable-baselines3's `predict()` for `Dijit/Stabilize-v3`; see the module docstring."""
 
     def __init__(
         self,
@@ -74,14 +74,14 @@ class HomographyStabilizePolicy:
 
     @classmethod
     def from_env(cls, env, *, calibration: Calibration | None = None, path=None, progress: bool = False):
-        """For a `Dijit/Stabilize-v2` env: its head's stored calibration (calibrating it if none)."""
+        """For a `Dijit/Stabilize-v3` env: its head's stored calibration (calibrating it if none)."""
         from baselines.homography.policy import load_or_calibrate
         from dijit_gym.sim import twin_version_of
 
         base = env.unwrapped
         if base.task != "stabilize":
             raise ValueError(
-                f"homography-stabilize drives task 'stabilize' (Dijit/Stabilize-v2), not task {base.task!r}"
+                f"homography-stabilize drives task 'stabilize' (Dijit/Stabilize-v3), not task {base.task!r}"
             )
         calibration = calibration or load_or_calibrate(base.head, path=path, progress=progress)
         calibration.check_matches(base.head.build_id, tuple(base.head.image_size), twin_version_of(base.head))

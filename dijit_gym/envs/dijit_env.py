@@ -3,12 +3,12 @@
 ## Tasks
 | id | task | control | actions | reward |
 |---|---|---|---|---|
-| `Dijit/Fixation-v2` | binocular saccade to an ArUco marker | `saccade` | eye pan/tilt | minus the paper's error, deg |
-| `Dijit/FixationFrames-v2` | the same, frame by frame | `frame` (60 Hz) | eye pan/tilt | minus the error each tick |
-| `Dijit/Pursuit-v2` | keep both eyes on a moving marker, detections late (`dijit_gym.tasks.pursuit`) | `frame` (60 Hz) | eye pan/tilt | minus the retinal error each tick |
-| `Dijit/Stabilize-v2` | hold a still marker while the task swings the neck (`dijit_gym.tasks.stabilize`) | `frame` (60 Hz) | eye pan/tilt | minus the retinal error and weighted slip each tick |
-| `Dijit/Search-v2` | find a marker out of both views and fixate it (`dijit_gym.tasks.search`) | `saccade` | eye pan/tilt + neck | minus the error each saccade |
-| `Dijit/Head-v2` | none: a base for your own tasks | `frame` | all 9 motors + optics | 0 |
+| `Dijit/Fixation-v3` | binocular saccade to an ArUco marker | `saccade` | eye pan/tilt | minus the paper's error, deg |
+| `Dijit/FixationFrames-v3` | the same, frame by frame | `frame` (60 Hz) | eye pan/tilt | minus the error each tick |
+| `Dijit/Pursuit-v3` | keep both eyes on a moving marker, detections late (`dijit_gym.tasks.pursuit`) | `frame` (60 Hz) | eye pan/tilt | minus the retinal error each tick |
+| `Dijit/Stabilize-v3` | hold a still marker while the task swings the neck (`dijit_gym.tasks.stabilize`) | `frame` (60 Hz) | eye pan/tilt | minus the retinal error and weighted slip each tick |
+| `Dijit/Search-v3` | find a marker out of both views and fixate it (`dijit_gym.tasks.search`) | `saccade` | eye pan/tilt + neck | minus the error each saccade |
+| `Dijit/Head-v3` | none: a base for your own tasks | `frame` | all 9 motors + optics | 0 |
 
 The env composes a head (`backend`), a task (`dijit_gym.tasks`: target placement, detections,
 reward, termination, info, metrics), an observation mode and an action mapping; `task="none"` is
@@ -24,7 +24,7 @@ documented in the task's module), and a task-level kwarg below that a task does 
 +/- `max_delta_deg` around the current command; `"absolute"`: each motor's whole range. Values
 are rounded to whole servo degrees. Values outside [-1, 1] are clipped (`info["action_clipped"]`);
 NaN, infinite, non-real (complex, boolean, text) or wrongly shaped actions raise ValueError and
-never reach the motors. `Dijit/Head-v2` takes a Dict:
+never reach the motors. `Dijit/Head-v3` takes a Dict:
 `motors` Box(-1, 1, (9,)) (absolute) and `optics` Box(-1, 1, (2, 6)) (focus, exposure, gain and
 R, G, B white balance per camera, log-scaled over their ranges, gain linear; -1 and +1 give the
 ends of `OpticalSettings`' ranges).
@@ -52,8 +52,8 @@ amplitudes; depths `target_depth_m`) and starts from home with probability `star
 where no target fits). Saccade control: step 1 is the primary saccade, step 2 the corrective one; `corrective`
 = "if_needed" (default) ends after step 1 when both errors are <= `corrective_threshold_deg`, and
 in step 2 holds an eye whose primary error was already below it; "always": two steps; "never":
-one. Frame control (`Dijit/FixationFrames-v2`, `Dijit/Head-v2`): the env never terminates; episodes
-end by the registered time limit's truncation (60 ticks, 1 s; Head-v2 600 ticks). After
+one. Frame control (`Dijit/FixationFrames-v3`, `Dijit/Head-v3`): the env never terminates; episodes
+end by the registered time limit's truncation (60 ticks, 1 s; Head-v3 600 ticks). After
 `terminated=True` step() raises ResetNeededError until reset(). On a head without simulation
 access (`dijit_gym.head.SimulationAccess`: the real head) reset waits up to `target_wait_s` for the
 experimenter's marker. Reset options:
@@ -100,6 +100,13 @@ another with the same kwargs, and give vector envs factories (`gym.make_vec`, `S
 
 ## Version history
 The `-vN` of every id is the twin version (`dijit_gym.TWIN_VERSION`).
+- v3: the share of a move by which a pan servo lands short is drawn from 7-9 % (was 5-9 %): the
+  homography controller's error now grows with amplitude as on the real head in both eyes (the
+  > 12 deg bin's mean 1.3-1.6x the < 6 deg bin's, was 1.21 in the left eye) and its tail is as
+  heavy (std/mean 0.59-0.60, was 0.56 in the right eye), over builds 0-2 and 100-102: every
+  shape target of the README's table on the mean over those builds. Every seeded build's id
+  changes (its other draws stay version 2's); the nominal build is unchanged. v2 files are
+  refused: recalibrate, retrain.
 - v2: the servos' landing error closer to the real head's shape. The share of a move by which a
   pan servo lands short now depends on where it stops (friction that changes along the travel: a
   factor of mean 1 per unit, at most 3, drawn at knots 4 deg apart), tilt lands short by at most
@@ -386,7 +393,7 @@ class DijitEnv(gym.Env):
     def _free_head_action(self, action, current):
         """A Dict action of every motor and both cameras' optics: (motor values, optics rows, clipped)."""
         if not isinstance(action, Mapping) or set(action) != {"motors", "optics"}:
-            raise ValueError("Dijit/Head-v2 actions are a dict with keys 'motors' (9,) and 'optics' (2, 6)")
+            raise ValueError("Dijit/Head-v3 actions are a dict with keys 'motors' (9,) and 'optics' (2, 6)")
         motors, clipped_m = check_box_action(action["motors"], self.action_space["motors"])
         optics, clipped_o = check_box_action(action["optics"], self.action_space["optics"])
         return self.action_mapping.to_motor_values(motors, current), optics, clipped_m or clipped_o

@@ -1,4 +1,4 @@
-"""The paper's evaluation protocol, run on `Dijit/Fixation-v2` with any `predict()` policy.
+"""The paper's evaluation protocol, run on `Dijit/Fixation-v3` with any `predict()` policy.
 
 Paper, "Experimental Results": 175 binocular trials, 91 starting from home and 84 from where the
 last saccade ended; targets placed so that 58 % of amplitudes are below 6 deg, 27 % in 6-12 deg

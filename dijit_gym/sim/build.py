@@ -107,8 +107,12 @@ STRONGEST_DISTORTIONS = tuple(
 #   plans from the calibrated view of the state it landed in, not from where it landed. Its
 #   cause on an MG90S under the camera's load is not identified (elastic wind-up of gears and
 #   printed links held by pivot friction, or the drive cut on entering the deadband at a speed
-#   that grows with the move); pan -0.09 to -0.05 is fitted to the paper's error-vs-amplitude
-#   trend (without it the twin's error is flat in amplitude: error_budget.py); tilt -0.02 to 0
+#   that grows with the move); pan -0.09 to -0.07 is an estimate fitted to the paper's error shape
+#   (without it the twin's error is flat in amplitude: error_budget.py; twin version 2 drew -0.09
+#   to -0.05, whose builds' mean, -0.07, left the > 12 deg bin of the left eye 1.21x the < 6 deg
+#   bin's against the paper's 1.56 and the right eye's std/mean 0.56 against 0.59, over builds
+#   0-2 and 100-102; -0.08 for every build met each of issue 10's shape targets there, and so does
+#   this range: benchmarks/shape_targets.py); tilt -0.02 to 0
 #   (twin version 1 had -0.05 to -0.01, which made the vertical error 0.59 deg against the paper's
 #   0.40 / 0.49 mean vertical errors; the preloaded tilt lands the same way from either side).
 # - track_sd_deg (carbon-track potentiometer: resistance not uniform along the track, so each
@@ -136,7 +140,7 @@ OVERSHOOT_FACTOR_MAX = 3.0  # a stop never takes more than this times the unit's
 LOAD_EFFECT_RANGES = {
     "preload": {"pan": (0.0, 0.0), "tilt": (0.5, 0.9), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overtravel": {"pan": (0.0, 0.0), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
-    "overshoot": {"pan": (-0.09, -0.05), "tilt": (-0.02, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
+    "overshoot": {"pan": (-0.09, -0.07), "tilt": (-0.02, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "track_sd_deg": {"pan": (0.1, 0.2), "tilt": (0.1, 0.2), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "breakaway_deg": {"pan": (1.4, 2.2), "tilt": (1.4, 2.2), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},
     "overshoot_cv": {"pan": (1.2, 1.6), "tilt": (0.0, 0.0), "roll": (0.0, 0.0), "neck": (0.0, 0.0)},

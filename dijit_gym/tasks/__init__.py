@@ -2,7 +2,7 @@
 `base.TaskSpec` objects through the `dijit_gym.tasks` entry points (pyproject.toml): `fixation`
 (the paper's saccade to an ArUco marker), `pursuit` (a moving marker at 60 Hz, with visual
 latency), `stabilize` (a still marker while the neck swings), `search` (a marker out of view,
-found with the neck) and `none` (no target, no reward: the base of `Dijit/Head-v2`). docs/tasks.md says how
+found with the neck) and `none` (no target, no reward: the base of `Dijit/Head-v3`). docs/tasks.md says how
 to add one."""
 
 from __future__ import annotations

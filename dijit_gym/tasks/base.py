@@ -75,7 +75,7 @@ class TaskSpec:
 
     @property
     def env_id(self) -> str:
-        """The newest registered version of `env_name` (e.g. Dijit/Pursuit-v2)."""
+        """The newest registered version of `env_name` (e.g. Dijit/Pursuit-v3)."""
         return latest_env_id(self.env_name)
 
 
@@ -207,7 +207,7 @@ class Task:
 
 
 class NoTask(Task):
-    """`task="none"` (`Dijit/Head-v2`): the policy drives every motor and both cameras' optics."""
+    """`task="none"` (`Dijit/Head-v3`): the policy drives every motor and both cameras' optics."""
 
     motors = MOTOR_NAMES
     drives_optics = True

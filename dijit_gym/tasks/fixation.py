@@ -1,4 +1,4 @@
-"""The fixation task (`Dijit/Fixation-v2`, `Dijit/FixationFrames-v2`): a binocular saccade to an
+"""The fixation task (`Dijit/Fixation-v3`, `Dijit/FixationFrames-v3`): a binocular saccade to an
 ArUco marker placed in both views, scored by the paper's error (angle of the landing point
 from the image centre), with the paper's corrective-saccade rule under saccade control."""
 

@@ -1,4 +1,4 @@
-"""The pursuit task, `Dijit/Pursuit-v2`: keep both eyes on an ArUco marker that moves.
+"""The pursuit task, `Dijit/Pursuit-v3`: keep both eyes on an ArUco marker that moves.
 
 At 60 Hz frame control the marker moves in front of the head (`trajectories`: step-ramps at
 5-40 deg/s and sinusoids of 0.2-1 Hz up to +/-15 deg, at 0.6-2 m), and the policy sees its
@@ -65,7 +65,8 @@ paper's human figure ("some visual processing is needed, and this takes time (ab
 so in humans)").
 
 ## Version history
-- v2: twin version 2 (the servo landing model: `Dijit/Fixation-v2`'s history); the task unchanged.
+- v3: twin version 3 (the pan servos' landing share narrowed: `Dijit/Fixation-v3`'s history); the task unchanged.
+- v2: twin version 2 (the servo landing model); the task unchanged.
 - v1: initial release, on twin version 1 (the id carries the twin version, as every `Dijit/*` id).
 """
 

@@ -1,4 +1,4 @@
-"""The search task, `Dijit/Search-v2`: find an ArUco marker that starts outside both views, with the
+"""The search task, `Dijit/Search-v3`: find an ArUco marker that starts outside both views, with the
 neck and the eyes, and fixate it with both.
 
 Each step is a saccade of the neck and the eyes together (saccade control: the command is sent
@@ -46,7 +46,8 @@ The task has no kwargs of its own and reads none of `DijitEnv`'s task-level kwar
 `target_depth_m` sets the depths drawn from, and `control` must be "saccade".
 
 ## Version history
-- v2: twin version 2 (the servo landing model: `Dijit/Fixation-v2`'s history); the task unchanged.
+- v3: twin version 3 (the pan servos' landing share narrowed: `Dijit/Fixation-v3`'s history); the task unchanged.
+- v2: twin version 2 (the servo landing model); the task unchanged.
 - v1: initial release, on twin version 1 (the id carries the twin version, as every `Dijit/*` id).
 """
 

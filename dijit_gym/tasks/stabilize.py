@@ -1,11 +1,11 @@
-"""The gaze-stabilisation task, `Dijit/Stabilize-v2` (the vestibulo-ocular reflex's job): the neck
+"""The gaze-stabilisation task, `Dijit/Stabilize-v3` (the vestibulo-ocular reflex's job): the neck
 is driven by a perturbation and the policy turns the eyes to hold a still ArUco marker on both
 image centres.
 
 At 60 Hz frame control the task commands the neck each tick (`perturbations`: band-limited random
 motion and sinusoids in yaw and pitch, inside the neck servos' speeds) and the policy commands the
 eyes. It sees the neck commands (the last one sent, in `motors`), both IMUs (current) and the
-marker's detections `visual_latency_s` late, by the same mechanism as `Dijit/Pursuit-v2`
+marker's detections `visual_latency_s` late, by the same mechanism as `Dijit/Pursuit-v3`
 (`dijit_gym.tasks.latency`).
 
 ## Action space
@@ -55,7 +55,7 @@ raises RuntimeError. `info` holds, per eye, `{cam}_error_deg`, `{cam}_slip_deg_s
 | `frequency_hz` | (0.2, 1.5) | sinusoid frequencies (random motion: the band's top) drawn from, Hz, within (0, 3] |
 | `yaw_amplitude_deg` | (3.0, 10.0) | neck pan amplitudes drawn from, servo deg, within [0, 30] |
 | `pitch_amplitude_deg` | (1.0, 5.0) | neck side-servo amplitudes drawn from, servo deg, within [0, 15] |
-| `visual_latency_s` | 0.05 | how late detections and images arrive, in [0, 0.5] s, rounded to 60 Hz ticks (`Dijit/Pursuit-v2`'s docstring gives the default's source) |
+| `visual_latency_s` | 0.05 | how late detections and images arrive, in [0, 0.5] s, rounded to 60 Hz ticks (`Dijit/Pursuit-v3`'s docstring gives the default's source) |
 | `slip_weight` | 0.02 | the reward's charge per deg/s of slip, deg (`SLIP_WEIGHT`), in [0, 1]: 0 charges the error alone |
 
 Of `DijitEnv`'s task-level kwargs the task takes `lost_target_error_deg` (the error charged
@@ -69,7 +69,8 @@ DS3218-class figures, 0.16 s/60 deg: estimate), side servos 286 deg/s (Hitec HS-
 0.21 s/60 deg at 4.8 V).
 
 ## Version history
-- v2: twin version 2 (the servo landing model: `Dijit/Fixation-v2`'s history); the task unchanged.
+- v3: twin version 3 (the pan servos' landing share narrowed: `Dijit/Fixation-v3`'s history); the task unchanged.
+- v2: twin version 2 (the servo landing model); the task unchanged.
   Later the `slip_weight` kwarg (its default the reward as before).
 - v1: initial release, on twin version 1 (the id carries the twin version, as every `Dijit/*` id).
 """
