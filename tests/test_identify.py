@@ -1,8 +1,8 @@
 """A unit's build identified from its calibration sweep: raw observations in the calibration file,
 `dijit identify`, the build file, and a build file wherever a seed is accepted.
 
-One real calibration of a seeded build (real renderer, OpenCV ChArUco detection) at 320x216 over a
-10 deg grid is shared by the module; the full sweep with lens distortion is `slow`.
+One real calibration of a seeded build (real renderer, OpenCV ChArUco detection) at 320x216 over the
+default 5 deg grid is shared by the module; the full sweep with lens distortion is `slow`.
 """
 
 import argparse
@@ -30,7 +30,9 @@ from dijit_gym.sim.eye_geometry import CameraPoses
 
 SEED = 3
 SIZE = (320, 216)
-SMALL_SWEEP = CalibrationConfig(step_deg=10)
+# The default 5 deg grid: from a 10 deg one the fit stops 1.1-3x above the detector's floor on most
+# builds (a local minimum: from the true build it reaches the floor; docs/your_head.md).
+SMALL_SWEEP = CalibrationConfig()
 # The fixation env under whichever twin version is registered (the ids carry it: -vN).
 FIXATION_ID = next(name for name in gym.registry if name.startswith("Dijit/Fixation-v"))
 

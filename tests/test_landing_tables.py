@@ -20,7 +20,7 @@ from dijit_gym.sim.servo import TRACK_GRID_DEG
 
 SEED = 1
 SIZE = (320, 216)
-TWO_APPROACHES = CalibrationConfig(step_deg=10, landing_approach_deg=10)
+TWO_APPROACHES = CalibrationConfig(landing_approach_deg=10, pan_range=(-20, 20), tilt_range=(-15, 15))
 LEFT_PAN = PAN_TILT["left"][0]
 
 
