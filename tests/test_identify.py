@@ -30,7 +30,7 @@ from dijit_gym.sim.eye_geometry import CameraPoses
 
 SEED = 3
 SIZE = (320, 216)
-# The default 5 deg grid: from a 10 deg one the fit stops 1.1-3x above the detector's floor on most
+# The default 5 deg grid: from a 10 deg one the fit stops 1.3-5x above the detector's floor on every
 # builds (a local minimum: from the true build it reaches the floor; docs/your_head.md).
 SMALL_SWEEP = CalibrationConfig()
 # The fixation env under whichever twin version is registered (the ids carry it: -vN).
