@@ -765,7 +765,7 @@ def ppo_table(f: dict, controller: dict, pixels: dict) -> str:
             "|---|---|---|---|",
             f"| PPO features, trained on build 0, {f['timesteps'] // 1000}k saccades, mean (sd) over "
             f"{len(f['seeds'])} seeds | {primary} | {_pair(b0, 'corrective_mean_deg')} | {held} |",
-            *pixels_rows(pixels),
+            *pixels_rows(pixels, twin_version_of(f)),
             f"| homography, calibrated on each build (twin version {twin_version_of(controller)}) "
             f"| {_pair(homography, 'primary_mean_deg')} | {_pair(homography, 'corrective_mean_deg')} | {held_h} |",
             f"| random actions | {_pair(rnd, 'primary_mean_deg')} | {_pair(rnd, 'corrective_mean_deg')} | |",
@@ -845,15 +845,19 @@ def task_bench_text(tasks: dict) -> str:
     )
 
 
-def pixels_rows(f: dict) -> list[str]:
-    """The image-only agent's rows of the PPO table: over seeds on build 0, and over builds 1-16."""
+def pixels_rows(f: dict, table_twin: int) -> list[str]:
+    """The image-only agent's rows of the PPO table: over seeds on build 0, and over builds 1-16;
+    measured on another twin version than the table's, they say so and give that twin's homography."""
     s, over = f["summary"], f["over_builds"]
     primary = " / ".join(f"{s[c]['primary_mean_deg']:.2f} (sd {s[c]['primary_sd_deg']:.2f})" for c in EYES)
     held = ", ".join(_pair(over["builds"][str(b)], "primary_mean_deg").replace(" ", "") for b in HELD_OUT_BUILDS)
+    other = ""
+    if twin_version_of(f) != table_twin:
+        other = f"; twin version {twin_version_of(f)}, where the homography had {_pair(f['homography'], 'primary_mean_deg')}"
     return [
         f"| PPO pixels (eye images and motor values only), trained on build 0, {f['timesteps'] // 1000}k saccades, "
-        f"mean (sd) over {len(f['seeds'])} seeds | {primary} | {_pair(s, 'corrective_mean_deg')} | |",
-        f"| PPO pixels, trained on builds 1-16, {over['timesteps'] // 1000}k saccades, seed 0 | | | {held} |",
+        f"mean (sd) over {len(f['seeds'])} seeds{other} | {primary} | {_pair(s, 'corrective_mean_deg')} | |",
+        f"| PPO pixels, trained on builds 1-16, {over['timesteps'] // 1000}k saccades, seed 0{other and f'; twin version {twin_version_of(f)}'} | | | {held} |",
     ]
 
 
