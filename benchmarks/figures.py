@@ -851,13 +851,12 @@ def pixels_rows(f: dict, table_twin: int) -> list[str]:
     s, over = f["summary"], f["over_builds"]
     primary = " / ".join(f"{s[c]['primary_mean_deg']:.2f} (sd {s[c]['primary_sd_deg']:.2f})" for c in EYES)
     held = ", ".join(_pair(over["builds"][str(b)], "primary_mean_deg").replace(" ", "") for b in HELD_OUT_BUILDS)
-    other = ""
-    if twin_version_of(f) != table_twin:
-        other = f"; twin version {twin_version_of(f)}, where the homography had {_pair(f['homography'], 'primary_mean_deg')}"
+    twin = f"; twin version {twin_version_of(f)}" if twin_version_of(f) != table_twin else ""
+    homography = f", where the homography had {_pair(f['homography'], 'primary_mean_deg')}" if twin else ""
     return [
         f"| PPO pixels (eye images and motor values only), trained on build 0, {f['timesteps'] // 1000}k saccades, "
-        f"mean (sd) over {len(f['seeds'])} seeds{other} | {primary} | {_pair(s, 'corrective_mean_deg')} | |",
-        f"| PPO pixels, trained on builds 1-16, {over['timesteps'] // 1000}k saccades, seed 0{other and f'; twin version {twin_version_of(f)}'} | | | {held} |",
+        f"mean (sd) over {len(f['seeds'])} seeds{twin}{homography} | {primary} | {_pair(s, 'corrective_mean_deg')} | |",
+        f"| PPO pixels, trained on builds 1-16, {over['timesteps'] // 1000}k saccades, seed 0{twin} | | | {held} |",
     ]
 
 

@@ -187,7 +187,9 @@ def test_seeded_episodes_match_the_recorded_digests(name):
             "re-record them on such a machine (python tests/test_env_digests.py) and say so in the commit"
         )
     got = digest(name)
-    assert got == digests[name], f"{name}: {got} is not the digest recorded on {kind} machines (numpy: {numpy_cpu_features()})"
+    assert got == digests[name], (
+        f"{name}: {got} is not {kind} machines' recorded digest (numpy: {numpy_cpu_features()})"
+    )
 
 
 def test_some_machine_kind_recorded_this_twin_version():
