@@ -31,7 +31,7 @@ from dijit_gym.sim.eye_geometry import CameraPoses
 SEED = 3
 SIZE = (320, 216)
 # The default 5 deg grid: from a 10 deg one the fit stops 1.3-5x above the detector's floor on every
-# build tried (a local minimum: from the true build it reaches the floor; docs/your_head.md).
+# build tried (its one landing offset per stop cannot follow the servos there: docs/your_head.md).
 SMALL_SWEEP = CalibrationConfig()
 # The fixation env under whichever twin version is registered (the ids carry it: -vN).
 FIXATION_ID = next(name for name in gym.registry if name.startswith("Dijit/Fixation-v"))
