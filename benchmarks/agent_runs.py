@@ -15,18 +15,32 @@ import numpy as np
 HELD_OUT_BUILDS = (100, 101, 102)  # builds no benchmark trains on: outside the distribution's 1-16
 
 
+def finished_run(run_dir: Path, config=None) -> dict | None:
+    """The summary of the run in `run_dir` if its training ended on this twin version (and, where
+    `config` is given, was of that config); None for none, an unfinished, unreadable or other one."""
+    from agents.config import read_config_file
+    from dijit_gym import TWIN_VERSION
+
+    if not (run_dir / "config.json").is_file():
+        return None
+    try:
+        saved, summary = read_config_file(run_dir / "config.json")
+    except ValueError:
+        return None
+    if summary.get("status") != "done" or summary.get("twin_version") != TWIN_VERSION:
+        return None
+    return summary if config is None or saved == config else None
+
+
 def trained_run(config, run_dir: Path) -> dict:
     """Train `config` into `run_dir`, or reuse a finished run there of the same config on this twin
     version; its summary."""
     import agents
-    from agents.config import read_config_file
-    from dijit_gym import TWIN_VERSION
 
-    if (run_dir / "config.json").is_file():
-        saved, summary = read_config_file(run_dir / "config.json")
-        if saved == config and summary.get("status") == "done" and summary.get("twin_version") == TWIN_VERSION:
-            print(f"{run_dir}: a finished run of this config, scored again", file=sys.stderr)
-            return summary
+    summary = finished_run(run_dir, config)
+    if summary is not None:
+        print(f"{run_dir}: a finished run of this config, scored again", file=sys.stderr)
+        return summary
     return agents.train(config, run_dir, overwrite=True, progress_bar=False, tensorboard=False)
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the other benchmark scripts, importable by name
 
-from agent_runs import write_json  # noqa: E402  (benchmarks/agent_runs.py)
+from agent_runs import finished_run, write_json  # noqa: E402  (benchmarks/agent_runs.py)
 
 ROOT = Path(__file__).resolve().parent.parent
 BUILDS = (0, 1, 2)
@@ -78,21 +78,6 @@ def run_all(cmds: dict[str, list[str]], work: Path, workers: int = WORKERS) -> d
                 raise RuntimeError(f"{' '.join(cmd[2:])} failed ({log}): {last}")
             walls[name] = round(time.perf_counter() - t0, 1)
     return walls
-
-
-def finished(run_dir: Path) -> bool:
-    """A run folder whose training ended on this twin version (`dijit train` renames DIR.partial
-    to DIR when done; an agent of another twin would be refused when scored)."""
-    from agents.config import read_config_file
-    from dijit_gym import TWIN_VERSION
-
-    if not (run_dir / "config.json").is_file():
-        return False
-    try:
-        _, summary = read_config_file(run_dir / "config.json")
-    except ValueError:
-        return False
-    return summary.get("status") == "done" and summary.get("twin_version") == TWIN_VERSION
 
 
 def primary(report_dir: Path) -> dict:
@@ -165,7 +150,7 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
         {
             run_name(key): dijit("train", *agent(timesteps, key[2]), *where, "--out", str(runs[key]))
             for key, where in trainings.items()
-            if not finished(runs[key])
+            if finished_run(runs[key]) is None  # `dijit train` names DIR.partial DIR when done
         },
         work,
     )

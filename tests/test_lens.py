@@ -250,7 +250,7 @@ def _rollout_digest(obs_mode: str, build, steps: int = 4) -> str:
 # before lens distortion existed, with that checkout first on PYTHONPATH (same venv). The nominal
 # build is the same unit in every twin version; seeded builds draw their lenses since version 1
 # (their episodes are held by tests/test_env_digests.py).
-# The second: the same code on a CPU without AVX-512 (tests/test_env_digests.py, DIGESTS_AVX2).
+# The second: the same code on a CPU without AVX-512 (X86_V3: tests/test_env_digests.py, RECORDED).
 PRISTINE_NOMINAL_FEATURES = ("ed1dcc547feb0a9d", "06eb857bbe3de0c0")
 
 

@@ -20,7 +20,7 @@ LEFT_PAN, LEFT_TILT = MOTOR_INDEX["left_pan"], MOTOR_INDEX["left_tilt"]
 # effects existed (twin version 0) with `BuildParams.nominal().build_id` and, with both tick loops,
 # `_rollout_digest(...)` (commit a1c4d37, MuJoCo wheel of the project's venv, x86-64).
 NOMINAL_ID = "nominal-416cbb4d22"
-# The second: the same code on a CPU without AVX-512 (tests/test_env_digests.py, DIGESTS_AVX2).
+# The second: the same code on a CPU without AVX-512 (X86_V3: tests/test_env_digests.py, RECORDED).
 NOMINAL_ROLLOUT_DIGESTS = ("481470ad01d25142", "8515f1834e9d2def")
 
 

@@ -1,5 +1,5 @@
 """benchmarks/unit_agents.py (figures.py's unit_agents section): bad options refused before any
-work, which runs count as finished, and the figures taken over seeds. The section itself runs
+work, which runs count as finished (benchmarks/agent_runs.py), and the figures taken over seeds. The section itself runs
 in tests/test_figures.py's slow fresh run."""
 
 import pytest
@@ -27,22 +27,27 @@ def test_bad_options_are_refused_in_one_line_before_any_work(argv, message, tmp_
 
 
 def test_only_a_run_whose_training_ended_on_this_twin_counts_as_finished(tmp_path):
+    """agent_runs.finished_run, which unit_agents.py (any config) and the other sections (their
+    own config) use to score a finished run again instead of retraining it."""
     import agents
     from agents.config import save_config
     from dijit_gym import TWIN_VERSION
 
+    finished_run = load_benchmark("agent_runs").finished_run
     run = tmp_path / "run"
-    assert not unit_agents.finished(run)
+    assert finished_run(run) is None
     run.mkdir()
     (run / "config.json").write_text("{not json")
-    assert not unit_agents.finished(run)
+    assert finished_run(run) is None
     config = agents.preset("features")
     save_config(config, run / "config.json", summary={"status": "training"})
-    assert not unit_agents.finished(run)
+    assert finished_run(run) is None
     save_config(config, run / "config.json", summary={"status": "done", "twin_version": TWIN_VERSION - 1})
-    assert not unit_agents.finished(run)  # an agent of another twin: trained again
+    assert finished_run(run) is None  # an agent of another twin: trained again
     save_config(config, run / "config.json", summary={"status": "done"})
-    assert unit_agents.finished(run)
+    assert finished_run(run)["status"] == "done"
+    assert finished_run(run, config) is not None
+    assert finished_run(run, agents.preset("pixels")) is None  # another config: trained again
 
 
 def test_figures_over_seeds_and_against_each_other():
