@@ -166,7 +166,9 @@ BANDS = {
     "tasks_ppo.search.baseline.success": (0.85, 1.0),
     "tasks_ppo.*.train_wall_s": (300, 10800),
     "unit_agents.builds.*.homography.*.primary_mean_deg": (0.8, 1.6),
+    "unit_agents.builds.*.homography_protocol_seeds.*.primary_mean_deg": (0.8, 1.6),
     "unit_agents.builds.*.homography_identified_minus_true_deg.*": (-0.15, 0.15),  # issue 11: within 0.1 deg
+    "unit_agents.builds.*.homography_identified_minus_true_se_deg.*": (0.0, 0.08),
     "unit_agents.builds.*.unit_agent.*.primary_mean_deg": (0.5, 1.4),
     "unit_agents.builds.*.unit_agent.*.primary_sd_deg": (0.0, 0.2),
     "unit_agents.builds.*.true_agent.*.primary_mean_deg": (0.5, 1.3),
@@ -910,25 +912,44 @@ def task_agents_table(f: dict) -> str:
 
 
 def unit_agents_table(f: dict) -> str:
-    """Per simulated unit: the homography on it and on its identified twin, the agents scored on it."""
+    """Per simulated unit: the homography on it, the agents scored on it."""
     rows = [
-        "| build (the unit) | homography, calibrated on the unit | homography on the identified twin "
+        "| build (the unit) | homography, calibrated on the unit "
         "| agent trained on the identified twin (sd) | below the homography | agent trained on the unit itself (sd) "
         "| the first over the second | agent trained on builds 1-16 (sd) |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|",
     ]
     for build, r in f["builds"].items():
         below = " / ".join(f"{100 * r['unit_agent_below_homography'][cam]:.0f}" for cam in EYES)
         over = " / ".join(f"{r['unit_agent_over_true_agent'][cam]:.2f}" for cam in EYES)
-        mean = {k: _pair(r[k], "primary_mean_deg") for k in ("homography", "homography_identified")}
+        mean = {"homography": _pair(r["homography"], "primary_mean_deg")}
         for k in ("unit_agent", "true_agent", "distribution_agent"):
             if k in r:
                 mean[k] = f"{_pair(r[k], 'primary_mean_deg')} ({_pair(r[k], 'primary_sd_deg')})"
         spread = mean.get("distribution_agent", "(trained on it)")
         rows.append(
-            f"| {build} | {mean['homography']} | {mean['homography_identified']} | {mean['unit_agent']} | {below} % "
+            f"| {build} | {mean['homography']} | {mean['unit_agent']} | {below} % "
             f"| {mean['true_agent']} | {over}x | {spread} |"
         )
+    return "\n".join(rows)
+
+
+def unit_twin_table(f: dict) -> str:
+    """Per simulated unit: the homography calibrated and scored on it and on its identified twin, over
+    the protocol seeds, and how far apart."""
+    seeds = f["twin_check_seeds"]
+    label = f"protocol seeds {seeds[0]}-{seeds[-1]}"
+    rows = [
+        f"| build (the unit) | homography on the unit, {label} (sd of one seed) | on the identified twin (sd) "
+        "| identified twin minus unit (standard error) |",
+        "|---|---|---|---|",
+    ]
+    for build, r in f["builds"].items():
+        true, ident = r["homography_protocol_seeds"], r["homography_identified"]
+        cells = [f"{_pair(x, 'primary_mean_deg')} ({_pair(x, 'primary_sd_deg')})" for x in (true, ident)]
+        apart = " / ".join(f"{r['homography_identified_minus_true_deg'][cam]:+.2f}" for cam in EYES)
+        se = " / ".join(f"{r['homography_identified_minus_true_se_deg'][cam]:.2f}" for cam in EYES)
+        rows.append(f"| {build} | {cells[0]} | {cells[1]} | {apart} ({se}) |")
     return "\n".join(rows)
 
 
@@ -1023,6 +1044,7 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
     agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, controller_of(figures, "ablations"))
     readme["task agents table"] = task_agents_table(figures["tasks_ppo"])
     readme["unit agents table"] = unit_agents_table(figures["unit_agents"])
+    readme["unit twin table"] = unit_twin_table(figures["unit_agents"])
     readme["task bench"] = task_bench_text(bench["tasks"])
     hardware_md = {"line noise table": line_noise_table(figures["line_noise"])}
     side = train["pixels_side_by_side"]

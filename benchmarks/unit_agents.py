@@ -3,18 +3,22 @@ truth is known: per build, calibrate with a second approach and identify; train 
 identified twin and on the true build itself (three seeds each), and score them on the true build
 beside the homography calibrated there and the homography on the identified twin; on the builds
 the distribution never held, beside agents trained over builds 1-16 too. Every agent goes without
-its IMUs, as a unit's agent trains (docs/your_head.md says why).
+its IMUs, as a unit's agent trains (docs/your_head.md says why). The twin itself is checked by the
+homography calibrated and scored on the identified twin against on the unit, each over four protocol
+seeds (a 175-trial mean alone has a standard error of about 0.05 deg, the difference of two 0.08).
 
 figures.py's `unit_agents` section runs it; alone:
 `MUJOCO_GL=egl python benchmarks/unit_agents.py --work DIR [--builds 0,1,2] [--seeds 0,1,2] [--out FILE]`.
 Two commands run at a time (one torch thread each, for a 2-core machine). A finished training in
-DIR is scored again, not retrained (delete its folder to retrain it).
+DIR is scored again, not retrained, and a unit already identified there (its calibration and build
+file readable, of this twin version) is not identified again: delete a folder to redo it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import operator
 import os
 import statistics
@@ -36,7 +40,8 @@ TIMESTEPS = 100_000
 LANDING_APPROACH_DEG = 10
 SWEEP_SIZE = "320x216"
 WORKERS = 2
-SCORING = ["--repeatability", "0", "0", "--no-progress"]  # the paper's 175 trials, seed 0
+SCORING = ["--repeatability", "0", "0", "--no-progress"]  # the paper's 175 trials, seed 0 unless --seed
+TWIN_CHECK_SEEDS = (0, 1, 2, 3)  # protocol seeds of the homography on the unit against on its identified twin
 
 
 def dijit(*args: str) -> list[str]:
@@ -108,6 +113,40 @@ def share_below(x: float, y: float) -> float:
     return 1.0 - x / y
 
 
+def difference_se(a: dict, b: dict) -> dict:
+    """Per eye, the standard error of the difference of two means over protocol seeds (`over_seeds`)."""
+    return {
+        cam: round(
+            math.sqrt(
+                a[cam]["primary_sd_deg"] ** 2 / len(a[cam]["per_seed"])
+                + b[cam]["primary_sd_deg"] ** 2 / len(b[cam]["per_seed"])
+            ),
+            6,
+        )
+        for cam in EYES
+    }
+
+
+def identified_unit(cal: Path, unit: Path) -> tuple[float, float] | None:
+    """(the sweep's duration, the fit's) of a unit identified before from `cal` into `unit`, both
+    files readable and of this twin version; None where either is missing or cannot be used."""
+    from baselines.homography.calibration_file import load_calibration
+    from dijit_gym import TWIN_VERSION
+    from dijit_gym.sim.build_file import load_build, read_build_file
+
+    if not (cal.is_file() and unit.is_file()):
+        return None
+    try:
+        load_build(unit)
+        calibration = load_calibration(cal)
+    except (ValueError, OSError):  # the files' errors are ValueErrors
+        return None
+    identification = read_build_file(unit)["identification"]
+    if calibration.twin_version != TWIN_VERSION or identification["calibration_build_id"] != calibration.build_id:
+        return None
+    return calibration.duration_s, identification["duration_s"]
+
+
 def run_name(key: tuple) -> str:
     """'unit_build0_seed1' for ("unit", 0, 1); the distribution's without a build."""
     kind, build, seed = key
@@ -121,19 +160,19 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
     for b in builds:
         unit[b].parent.mkdir(parents=True, exist_ok=True)
     cal = {b: unit[b].parent / "cal.json" for b in builds}
+    done = {b: identified_unit(cal[b], unit[b]) for b in builds}
     calibrate = ["--landing-approach", str(LANDING_APPROACH_DEG), "--image-size", SWEEP_SIZE, "--no-progress"]
-    cal_s = run_all(
-        {
-            f"calibrate {b}": dijit("calibrate", "--build-seed", str(b), *calibrate, "--out", str(cal[b]))
-            for b in builds
-        },
+    todo = [b for b in builds if done[b] is None]
+    run_all(
+        {f"calibrate {b}": dijit("calibrate", "--build-seed", str(b), *calibrate, "--out", str(cal[b])) for b in todo},
         work,
     )
     ident = {
         f"identify {b}": dijit("identify", "--calibration", str(cal[b]), "--out", str(unit[b]), "--no-progress")
-        for b in builds
+        for b in todo
     }
-    identify_s = run_all(ident, work, workers=1)  # timed alone: issue 11's 60 s target
+    run_all(ident, work, workers=1)  # alone: issue 11's 60 s target is for the fit
+    durations = {b: identified_unit(cal[b], unit[b]) for b in builds}  # each tool's own timing, from its file
 
     runs = {}  # (kind, build or None, seed) -> run folder
     trainings = {}
@@ -146,7 +185,7 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
             trainings["unit", b, seed] = ["--build", str(unit[b]), "--build-spread", "1"]
             runs["true", b, seed] = unit[b].parent / f"true_agent_seed{seed}"
             trainings["true", b, seed] = ["--build-seed", str(b)]
-    train_s = run_all(
+    run_all(
         {
             run_name(key): dijit("train", *agent(timesteps, key[2]), *where, "--out", str(runs[key]))
             for key, where in trainings.items()
@@ -154,42 +193,51 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
         },
         work,
     )
+    train_s = {run_name(key): finished_run(run_dir)["train_wall_s"] for key, run_dir in runs.items()}
 
     scores = {}  # (policy key, build) -> report folder
     evaluations = {}
     for b in builds:
         head = ["--build-seed", str(b)]
-        scores["homography", b] = unit[b].parent / "eval_homography"
-        evaluations["homography", b] = ["homography", *head]
-        scores["homography_identified", b] = unit[b].parent / "eval_homography_identified"
-        evaluations["homography_identified", b] = ["homography", "--build", str(unit[b])]
+        for s in TWIN_CHECK_SEEDS:
+            for kind, where in (("homography", head), ("homography_identified", ["--build", str(unit[b])])):
+                scores[(kind, s), b] = unit[b].parent / (f"eval_{kind}" + (f"_seed{s}" if s else ""))
+                evaluations[(kind, s), b] = ["homography", *where, "--seed", str(s)]
         for (kind, built, seed), run_dir in runs.items():
             if built in (b, None) and (kind != "distribution" or b in UNSEEN_BY_DISTRIBUTION):
                 scores[(kind, seed), b] = unit[b].parent / f"eval_{kind}_seed{seed}"
                 evaluations[(kind, seed), b] = [f"ppo:{run_dir}", *head]
     run_all(
         {
-            str(key): dijit("evaluate", "--policy", *args, *SCORING, "--out", str(scores[key]))
+            f"evaluate {key[0][0]} seed{key[0][1]} build{key[1]}": dijit(
+                "evaluate", "--policy", *args, *SCORING, "--out", str(scores[key])
+            )
             for key, args in evaluations.items()
         },
         work,
     )
 
-    out = {"timesteps": timesteps, "seeds": list(seeds), "builds": {}}
+    out = {"timesteps": timesteps, "seeds": list(seeds), "twin_check_seeds": list(TWIN_CHECK_SEEDS), "builds": {}}
     for b in builds:
+        twin = {
+            kind: over_seeds({str(s): primary(scores[(kind, s), b]) for s in TWIN_CHECK_SEEDS})
+            for kind in ("homography", "homography_identified")
+        }
         r = {
-            "calibrate_s": cal_s[f"calibrate {b}"],
-            "identify_s": identify_s[f"identify {b}"],
-            "homography": {cam: {"primary_mean_deg": v} for cam, v in primary(scores["homography", b]).items()},
-            "homography_identified": {
-                cam: {"primary_mean_deg": v} for cam, v in primary(scores["homography_identified", b]).items()
-            },
+            "calibrate_s": round(durations[b][0], 1),
+            "identify_s": round(durations[b][1], 1),
+            # the agents' trials (protocol seed 0)
+            "homography": {cam: {"primary_mean_deg": twin["homography"][cam]["per_seed"]["0"]} for cam in EYES},
+            "homography_protocol_seeds": twin["homography"],
+            "homography_identified": twin["homography_identified"],
         }
         for kind in ("unit", "true", "distribution"):
             per_seed = {str(s): primary(scores[(kind, s), b]) for s in seeds if ((kind, s), b) in scores}
             if per_seed:
                 r[f"{kind}_agent"] = over_seeds(per_seed)
-        r["homography_identified_minus_true_deg"] = per_eye(r["homography_identified"], r["homography"], operator.sub)
+        identified, true = twin["homography_identified"], twin["homography"]
+        r["homography_identified_minus_true_deg"] = per_eye(identified, true, operator.sub)
+        r["homography_identified_minus_true_se_deg"] = difference_se(identified, true)
         r["unit_agent_below_homography"] = per_eye(r["unit_agent"], r["homography"], share_below)
         r["unit_agent_over_true_agent"] = per_eye(r["unit_agent"], r["true_agent"], operator.truediv)
         if "distribution_agent" in r:
@@ -201,7 +249,7 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
         f"--image-size {SWEEP_SIZE}; dijit identify; dijit train --agent features --no-imu --seed S "
         f"--timesteps {timesteps} --set eval_freq=0 with --build unit.json --build-spread 1, with --build-seed N "
         "and with --builds distribution; dijit evaluate --policy P --build-seed N --repeatability 0 0 "
-        "(and the homography with --build unit.json)"
+        "(the homography with --seed 0-3, and with --build unit.json)"
     )
     return out
 

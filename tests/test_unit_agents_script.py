@@ -61,3 +61,37 @@ def test_figures_over_seeds_and_against_each_other():
     assert below == {"left": pytest.approx(0.25), "right": pytest.approx(0.25)}
     assert unit_agents.run_name(("unit", 2, 1)) == "unit_build2_seed1"
     assert unit_agents.run_name(("distribution", None, 0)) == "distribution_seed0"
+
+
+def test_the_twin_check_takes_the_standard_error_of_a_difference_of_means_over_protocol_seeds():
+    true = unit_agents.over_seeds({"0": {"left": 1.0, "right": 1.1}, "1": {"left": 1.2, "right": 1.1}})
+    ident = unit_agents.over_seeds({"0": {"left": 1.1, "right": 1.0}, "1": {"left": 1.1, "right": 1.2}})
+    se = unit_agents.difference_se(ident, true)
+    # sd 0.1414 over two seeds each: sqrt(0.02 / 2 + 0) and sqrt(0 + 0.02 / 2)
+    assert se == {"left": pytest.approx(0.1, abs=1e-6), "right": pytest.approx(0.1, abs=1e-6)}
+    assert unit_agents.per_eye(ident, true, float.__sub__) == {"left": 0.0, "right": 0.0}
+
+
+def test_a_unit_identified_before_is_reused_only_with_both_files_sound_and_of_this_twin(tmp_path, pursuit_calibration):
+    """unit_agents.identified_unit: what lets a second run skip the sweep and the fit."""
+    import dataclasses
+
+    from baselines.homography.calibration_file import save_calibration
+    from dijit_gym import TWIN_VERSION
+    from dijit_gym.sim import BuildParams
+    from dijit_gym.sim.build_file import save_build
+
+    cal, cal_path = pursuit_calibration
+    unit = tmp_path / "unit.json"
+    assert unit_agents.identified_unit(cal_path, unit) is None  # not identified yet
+    report = {"calibration_build_id": cal.build_id, "duration_s": 4.25, "parameters": []}
+    save_build(BuildParams.from_seed(0), unit, identification=report)
+    assert unit_agents.identified_unit(cal_path, unit) == (cal.duration_s, 4.25)
+    assert unit_agents.identified_unit(tmp_path / "missing.json", unit) is None
+    save_build(BuildParams.from_seed(0), unit, identification={**report, "calibration_build_id": "seed7-0"})
+    assert unit_agents.identified_unit(cal_path, unit) is None  # identified from another unit's sweep
+    save_build(BuildParams.from_seed(0), unit, identification=report)
+    old = save_calibration(dataclasses.replace(cal, twin_version=TWIN_VERSION - 1), tmp_path / "old.json")
+    assert unit_agents.identified_unit(old, unit) is None  # a sweep on another twin version
+    unit.write_text(unit.read_text()[:-20])  # an interrupted write
+    assert unit_agents.identified_unit(cal_path, unit) is None
