@@ -74,10 +74,13 @@ CASES = {
 SCRIPTED = {"fixation_hold_one_eye": [(0.0, 0.0, 0.6, 0.6), (0.4, -0.4, -0.2, 0.3)]}
 MAX_STEPS = {"Dijit/FixationFrames-v3": 60, "Dijit/Head-v3": 12}  # saccade envs end by themselves
 
-# Which digests a machine must give depends on its kind (numpy's top SIMD level: `machine_kind`):
-# numpy picks its SIMD kernels (sin, exp and the like) when it loads, by what the CPU has, and
-# their last bits can differ between kernels; the physics carries a last bit on (the likely
-# cause). A seeded episode is bit for bit the same on one kind of machine. Each kind's digests were
+# Which digests a machine must give depends on its kind (numpy's top SIMD level, `machine_kind`,
+# which tells the machines with AVX-512 from those without). Not numpy's own kernels, nor OpenBLAS's
+# or OpenCV's: on an X86_V3 machine, numpy held to X86_V2 (NPY_DISABLE_CPU_FEATURES=X86_V3),
+# OpenBLAS to its Prescott kernels (OPENBLAS_CORETYPE) or OpenCV without its AVX paths
+# (OPENCV_CPU_DISABLE) gives the same digests. What differs lies below them (MuJoCo's compiled
+# code or the C library's, on CPUs with AVX-512: not pinned down), and the physics carries a last
+# bit on. A seeded episode is bit for bit the same on one kind of machine. Each kind's digests were
 # recorded on one twin version, on a machine of that kind: a kind whose recording is of an older
 # twin version checks only the nominal-build cases (NOMINAL_CASES), whose episodes have not changed
 # since version 0, and says in its skip which kind must record the others.
