@@ -166,7 +166,6 @@ BANDS = {
     "tasks_ppo.search.baseline.success": (0.85, 1.0),
     "tasks_ppo.*.train_wall_s": (300, 10800),
     "unit_agents.builds.*.homography.*.primary_mean_deg": (0.8, 1.6),
-    "unit_agents.builds.*.homography_protocol_seeds.*.primary_mean_deg": (0.8, 1.6),
     "unit_agents.builds.*.homography_identified_minus_true_deg.*": (-0.15, 0.15),  # issue 11: within 0.1 deg
     "unit_agents.builds.*.homography_identified_minus_true_se_deg.*": (0.0, 0.08),
     "unit_agents.builds.*.unit_agent.*.primary_mean_deg": (0.5, 1.4),
@@ -912,7 +911,7 @@ def task_agents_table(f: dict) -> str:
 
 
 def unit_agents_table(f: dict) -> str:
-    """Per simulated unit: the homography on it, the agents scored on it."""
+    """Per simulated unit: the homography on it, the agents scored on it (over the protocol seeds)."""
     rows = [
         "| build (the unit) | homography, calibrated on the unit "
         "| agent trained on the identified twin (sd) | below the homography | agent trained on the unit itself (sd) "
@@ -937,7 +936,7 @@ def unit_agents_table(f: dict) -> str:
 def unit_twin_table(f: dict) -> str:
     """Per simulated unit: the homography calibrated and scored on it and on its identified twin, over
     the protocol seeds, and how far apart."""
-    seeds = f["twin_check_seeds"]
+    seeds = f["protocol_seeds"]
     label = f"protocol seeds {seeds[0]}-{seeds[-1]}"
     rows = [
         f"| build (the unit) | homography on the unit, {label} (sd of one seed) | on the identified twin (sd) "
@@ -945,7 +944,7 @@ def unit_twin_table(f: dict) -> str:
         "|---|---|---|---|",
     ]
     for build, r in f["builds"].items():
-        true, ident = r["homography_protocol_seeds"], r["homography_identified"]
+        true, ident = r["homography"], r["homography_identified"]
         cells = [f"{_pair(x, 'primary_mean_deg')} ({_pair(x, 'primary_sd_deg')})" for x in (true, ident)]
         apart = " / ".join(f"{r['homography_identified_minus_true_deg'][cam]:+.2f}" for cam in EYES)
         se = " / ".join(f"{r['homography_identified_minus_true_se_deg'][cam]:.2f}" for cam in EYES)

@@ -4,8 +4,9 @@ identified twin and on the true build itself (three seeds each), and score them 
 beside the homography calibrated there and the homography on the identified twin; on the builds
 the distribution never held, beside agents trained over builds 1-16 too. Every agent goes without
 its IMUs, as a unit's agent trains (docs/your_head.md says why). The twin itself is checked by the
-homography calibrated and scored on the identified twin against on the unit, each over four protocol
-seeds (a 175-trial mean alone has a standard error of about 0.05 deg, the difference of two 0.08).
+homography calibrated and scored on the identified twin against on the unit. Every policy is scored
+on four protocol seeds (a 175-trial mean alone has a standard error of about 0.05 deg, the
+difference of two 0.08), an agent's figure the mean over its training seeds of its means over them.
 
 figures.py's `unit_agents` section runs it; alone:
 `MUJOCO_GL=egl python benchmarks/unit_agents.py --work DIR [--builds 0,1,2] [--seeds 0,1,2] [--out FILE]`.
@@ -41,7 +42,7 @@ LANDING_APPROACH_DEG = 10
 SWEEP_SIZE = "320x216"
 WORKERS = 2
 SCORING = ["--repeatability", "0", "0", "--no-progress"]  # the paper's 175 trials, seed 0 unless --seed
-TWIN_CHECK_SEEDS = (0, 1, 2, 3)  # protocol seeds of the homography on the unit against on its identified twin
+PROTOCOL_SEEDS = (0, 1, 2, 3)  # every policy is scored on the 175 trials of each (`dijit evaluate --seed`)
 
 
 def dijit(*args: str) -> list[str]:
@@ -102,6 +103,11 @@ def over_seeds(per_seed: dict) -> dict:
         }
         for cam in EYES
     }
+
+
+def mean_per_eye(per_seed: dict) -> dict:
+    """Per eye, the mean of {seed: {eye: value}}."""
+    return {cam: round(statistics.fmean(v[cam] for v in per_seed.values()), 6) for cam in EYES}
 
 
 def per_eye(a: dict, b: dict, how) -> dict:
@@ -195,47 +201,54 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
     )
     train_s = {run_name(key): finished_run(run_dir)["train_wall_s"] for key, run_dir in runs.items()}
 
-    scores = {}  # (policy key, build) -> report folder
+    scores = {}  # (policy name, protocol seed, build) -> report folder
     evaluations = {}
     for b in builds:
         head = ["--build-seed", str(b)]
-        for s in TWIN_CHECK_SEEDS:
-            for kind, where in (("homography", head), ("homography_identified", ["--build", str(unit[b])])):
-                scores[(kind, s), b] = unit[b].parent / (f"eval_{kind}" + (f"_seed{s}" if s else ""))
-                evaluations[(kind, s), b] = ["homography", *where, "--seed", str(s)]
+        policies = {
+            "homography": ["homography", *head],
+            "homography_identified": ["homography", "--build", str(unit[b])],
+        }
         for (kind, built, seed), run_dir in runs.items():
             if built in (b, None) and (kind != "distribution" or b in UNSEEN_BY_DISTRIBUTION):
-                scores[(kind, seed), b] = unit[b].parent / f"eval_{kind}_seed{seed}"
-                evaluations[(kind, seed), b] = [f"ppo:{run_dir}", *head]
+                policies[f"{kind}_seed{seed}"] = [f"ppo:{run_dir}", *head]
+        for name, args in policies.items():
+            for p in PROTOCOL_SEEDS:
+                scores[name, p, b] = unit[b].parent / (f"eval_{name}" + (f"_protocol{p}" if p else ""))
+                evaluations[name, p, b] = [*args, "--seed", str(p)]
     run_all(
         {
-            f"evaluate {key[0][0]} seed{key[0][1]} build{key[1]}": dijit(
-                "evaluate", "--policy", *args, *SCORING, "--out", str(scores[key])
+            f"evaluate {name} protocol{p} build{b}": dijit(
+                "evaluate", "--policy", *args, *SCORING, "--out", str(scores[name, p, b])
             )
-            for key, args in evaluations.items()
+            for (name, p, b), args in evaluations.items()
         },
         work,
     )
 
-    out = {"timesteps": timesteps, "seeds": list(seeds), "twin_check_seeds": list(TWIN_CHECK_SEEDS), "builds": {}}
+    def over_protocol_seeds(name: str, b: int) -> dict:
+        """Per eye, the policy's mean primary error on each protocol seed."""
+        return {str(p): primary(scores[name, p, b]) for p in PROTOCOL_SEEDS}
+
+    out = {"timesteps": timesteps, "seeds": list(seeds), "protocol_seeds": list(PROTOCOL_SEEDS), "builds": {}}
     for b in builds:
-        twin = {
-            kind: over_seeds({str(s): primary(scores[(kind, s), b]) for s in TWIN_CHECK_SEEDS})
-            for kind in ("homography", "homography_identified")
-        }
         r = {
             "calibrate_s": round(durations[b][0], 1),
             "identify_s": round(durations[b][1], 1),
-            # the agents' trials (protocol seed 0)
-            "homography": {cam: {"primary_mean_deg": twin["homography"][cam]["per_seed"]["0"]} for cam in EYES},
-            "homography_protocol_seeds": twin["homography"],
-            "homography_identified": twin["homography_identified"],
+            # over the protocol seeds: per_seed is per protocol seed
+            "homography": over_seeds(over_protocol_seeds("homography", b)),
+            "homography_identified": over_seeds(over_protocol_seeds("homography_identified", b)),
         }
         for kind in ("unit", "true", "distribution"):
-            per_seed = {str(s): primary(scores[(kind, s), b]) for s in seeds if ((kind, s), b) in scores}
+            # per training seed, its mean over the protocol seeds; sd: over the training seeds
+            per_seed = {
+                str(s): mean_per_eye(over_protocol_seeds(f"{kind}_seed{s}", b))
+                for s in seeds
+                if (f"{kind}_seed{s}", 0, b) in scores
+            }
             if per_seed:
                 r[f"{kind}_agent"] = over_seeds(per_seed)
-        identified, true = twin["homography_identified"], twin["homography"]
+        identified, true = r["homography_identified"], r["homography"]
         r["homography_identified_minus_true_deg"] = per_eye(identified, true, operator.sub)
         r["homography_identified_minus_true_se_deg"] = difference_se(identified, true)
         r["unit_agent_below_homography"] = per_eye(r["unit_agent"], r["homography"], share_below)
@@ -249,7 +262,7 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
         f"--image-size {SWEEP_SIZE}; dijit identify; dijit train --agent features --no-imu --seed S "
         f"--timesteps {timesteps} --set eval_freq=0 with --build unit.json --build-spread 1, with --build-seed N "
         "and with --builds distribution; dijit evaluate --policy P --build-seed N --repeatability 0 0 "
-        "(the homography with --seed 0-3, and with --build unit.json)"
+        "--seed P (P = 0-3; the homography also with --build unit.json)"
     )
     return out
 

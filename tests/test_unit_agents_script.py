@@ -95,3 +95,12 @@ def test_a_unit_identified_before_is_reused_only_with_both_files_sound_and_of_th
     assert unit_agents.identified_unit(old, unit) is None  # a sweep on another twin version
     unit.write_text(unit.read_text()[:-20])  # an interrupted write
     assert unit_agents.identified_unit(cal_path, unit) is None
+
+
+def test_an_agents_figure_is_its_mean_over_protocol_seeds():
+    per_protocol = {
+        "0": {"left": 0.7, "right": 0.8},
+        "1": {"left": 0.9, "right": 0.8},
+        "2": {"left": 0.8, "right": 1.1},
+    }
+    assert unit_agents.mean_per_eye(per_protocol) == {"left": pytest.approx(0.8), "right": pytest.approx(0.9)}
