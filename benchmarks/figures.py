@@ -22,7 +22,8 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
 - unit_agents: the twin of one unit through the CLI (`benchmarks/unit_agents.py`): builds 0-2
   calibrated with a second approach and identified; per build agents trained on the identified
   twin and on the true build (three seeds each), scored on the true build beside the homography
-  calibrated there and on the identified twin, and on build 0 beside agents trained over builds 1-16.
+  calibrated there and on the identified twin, and on build 0 beside agents trained over builds 1-16;
+  every policy on protocol seeds 0-3.
 - demo: the wall time of `dijit demo` (set-up excluded) and of its parts.
 - hardware_link: the README's hardware example as written: `dijit emulator --build 3` in its own
   process, then `dijit calibrate` and `dijit evaluate --backend hardware --cameras twin` over its pty.

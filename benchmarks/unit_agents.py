@@ -166,9 +166,8 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
     for b in builds:
         unit[b].parent.mkdir(parents=True, exist_ok=True)
     cal = {b: unit[b].parent / "cal.json" for b in builds}
-    done = {b: identified_unit(cal[b], unit[b]) for b in builds}
     calibrate = ["--landing-approach", str(LANDING_APPROACH_DEG), "--image-size", SWEEP_SIZE, "--no-progress"]
-    todo = [b for b in builds if done[b] is None]
+    todo = [b for b in builds if identified_unit(cal[b], unit[b]) is None]
     run_all(
         {f"calibrate {b}": dijit("calibrate", "--build-seed", str(b), *calibrate, "--out", str(cal[b])) for b in todo},
         work,
