@@ -30,9 +30,11 @@ Sections (`--only A,B` runs some; the others keep their recorded values in the o
 - line_noise: `benchmarks/bench_line_noise.py` on this checkout and on the last commit whose
   frames had no leading delimiter (LINE_NOISE_BEFORE, extracted with `git archive`).
 
-`--baselines --only pixels_ppo,tasks_ppo` measures only those sections' baselines again (the
-homography calibrated afresh) and keeps their agents' recorded scores, with the agents' time and
-machine; the section says when and where its baselines were measured (`baselines_remeasured`).
+`--baselines --only ablations,pixels_ppo,tasks_ppo,unit_agents` measures only those sections'
+baselines again (the homography calibrated afresh) and keeps their agents' recorded scores, with the
+agents' time and machine; the section says when and where its baselines were measured
+(`baselines_remeasured`). In unit_agents, whatever depends on a calibration counts as a baseline:
+the sweeps, the identifications and the agents trained on the identified twins are made again.
 
 Every section records the twin version it was measured on (`twin_version`; sections without it are
 version 1's). When the controller section is remeasured on a new twin version, the previous one is
@@ -74,9 +76,10 @@ from pixels_agents import ABLATION_LABELS as PIXELS_ABLATION_LABELS  # noqa: E40
 from pixels_agents import ablation_order as pixels_ablation_order  # noqa: E402
 from pixels_agents import pixels_ppo, refresh_homography  # noqa: E402
 from task_agents import refresh_baselines, tasks_ppo  # noqa: E402
-from unit_agents import unit_agents  # noqa: E402
+from unit_agents import refresh_calibrated, unit_agents  # noqa: E402
 
 from dijit_gym import TWIN_VERSION  # noqa: E402
+from dijit_gym.markers import BOARD  # noqa: E402
 
 ROOT = HERE.parent
 DEFAULT_OUT = HERE / "results" / "figures.json"
@@ -455,23 +458,42 @@ def ablations(work: Path) -> dict:
     return out
 
 
+def _ablation_build(name: str, work: Path):
+    """Build 0, or build 0 with the ablation's causes of error off (a build file in `work`)."""
+    from error_budget import without
+
+    from dijit_gym.sim.build import BuildParams
+    from dijit_gym.sim.build_file import save_build
+
+    causes_off = ABLATIONS[name][2]
+    if not causes_off:
+        return 0
+    variant = without(BuildParams.from_seed(0), causes_off, f"no-{'-'.join(causes_off)}")
+    return str(save_build(variant, work / f"build0_{name}.json"))
+
+
+def refresh_ablation_homography(section: dict, work: Path) -> dict:
+    """`section` (a recorded ablations section) with the homography calibrated and scored again on
+    each changed head; the agents' recorded scores are kept."""
+    result = dict(section)
+    for name in ABLATIONS:
+        if "homography" in section.get(name, {}):
+            build = _ablation_build(name, work)
+            homography = protocol_score("homography", work / f"ablation_{name}_homography", build=build)
+            result[name] = {**section[name], "homography": homography}
+    return result
+
+
 def ablation(name: str, work: Path) -> dict:
     """One ablation: train the ppo section's seed-0 agent with one change, score it on build 0 so
     changed (and, where the head itself changed, the homography controller calibrated on it)."""
     import dataclasses
 
-    from error_budget import without
-
     import agents
     from agents.compare import agent_env_kwargs
-    from dijit_gym.sim.build import BuildParams
-    from dijit_gym.sim.build_file import save_build
 
     changes, head_kwargs, causes_off = ABLATIONS[name]
-    build = 0
-    if causes_off:
-        variant = without(BuildParams.from_seed(0), causes_off, f"no-{'-'.join(causes_off)}")
-        build = str(save_build(variant, work / f"build0_{name}.json"))
+    build = _ablation_build(name, work)
     base = agents.preset("features")
     config = dataclasses.replace(
         base,
@@ -599,9 +621,19 @@ SECTIONS = {
     "hardware_link": hardware_link,
     "line_noise": line_noise,
 }
+# The sections whose figures depend on a calibration (the board it was taken with is recorded).
+CALIBRATED_SECTIONS = (
+    "controller", "error_budget", "calibration_bench", "ablations", "pixels_ppo", "tasks_ppo", "unit_agents",
+    "demo", "hardware_link",
+)  # fmt: skip
 # The sections whose baselines `--baselines` measures again, keeping their agents' recorded scores
 # (agents take hours to train; a baseline, minutes).
-BASELINE_REFRESH = {"pixels_ppo": refresh_homography, "tasks_ppo": refresh_baselines}
+BASELINE_REFRESH = {
+    "ablations": refresh_ablation_homography,
+    "pixels_ppo": refresh_homography,
+    "tasks_ppo": refresh_baselines,
+    "unit_agents": refresh_calibrated,  # the agents trained on identified twins too: they depend on a calibration
+}
 
 
 # ---- bands -------------------------------------------------------------------------------------
@@ -1115,6 +1147,7 @@ def run_section(figures: dict, name: str, work: Path, out: Path, baselines: bool
         result["section_wall_s"] = round(time.perf_counter() - t0, 1)
         result["machine"] = machine
         result["measured_utc"] = _utc_now()
+    result["calibration_board"] = BOARD.tag  # every calibration of the run was taken with it
     record_section(figures, name, result)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp_file = out.with_suffix(".tmp")

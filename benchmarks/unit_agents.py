@@ -13,6 +13,10 @@ figures.py's `unit_agents` section runs it; alone:
 Two commands run at a time (one torch thread each, for a 2-core machine). A finished training in
 DIR is scored again, not retrained, and a unit already identified there (its calibration and build
 file readable, of this twin version) is not identified again: delete a folder to redo it.
+`refresh_calibrated` (figures.py `--baselines --only unit_agents`) measures again what depends on a
+calibration (the sweeps, identifications, the agents trained on the identified twins, the
+homography) and keeps the recorded scores of the agents trained on the true builds and over builds
+1-16, which never see one.
 """
 
 from __future__ import annotations
@@ -43,6 +47,8 @@ SWEEP_SIZE = "320x216"
 WORKERS = 2
 SCORING = ["--repeatability", "0", "0", "--no-progress"]  # the paper's 175 trials, seed 0 unless --seed
 PROTOCOL_SEEDS = (0, 1, 2, 3)  # every policy is scored on the 175 trials of each (`dijit evaluate --seed`)
+AGENT_KINDS = ("unit", "true", "distribution")  # trained on the identified twin, on the unit, over builds 1-16
+CALIBRATED_KINDS = ("unit",)  # the agents whose training depends on a calibration
 
 
 def dijit(*args: str) -> list[str]:
@@ -159,8 +165,16 @@ def run_name(key: tuple) -> str:
     return f"{kind}_seed{seed}" if build is None else f"{kind}_build{build}_seed{seed}"
 
 
-def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTEPS) -> dict:
-    """figures.py's section: per build its identification, agents and scores."""
+def unit_agents(
+    work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTEPS, kinds=AGENT_KINDS, recorded: dict | None = None
+) -> dict:
+    """figures.py's section: per build its identification, agents and scores. The agents of the
+    kinds not in `kinds` are not trained or scored: their figures come from `recorded` (a section
+    measured before, of the same builds, seeds and timesteps)."""
+    if "unit" not in kinds or not set(kinds) <= set(AGENT_KINDS):
+        raise ValueError(f"kinds must include 'unit', among {AGENT_KINDS}, got {kinds!r}")
+    if set(kinds) != set(AGENT_KINDS) and recorded is None:
+        raise ValueError("the agents not trained here need a recorded section to take their figures from")
     work.mkdir(parents=True, exist_ok=True)
     unit = {b: work / f"build{b}" / "unit.json" for b in builds}
     for b in builds:
@@ -190,6 +204,7 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
             trainings["unit", b, seed] = ["--build", str(unit[b]), "--build-spread", "1"]
             runs["true", b, seed] = unit[b].parent / f"true_agent_seed{seed}"
             trainings["true", b, seed] = ["--build-seed", str(b)]
+    runs = {key: run_dir for key, run_dir in runs.items() if key[0] in kinds}
     run_all(
         {
             run_name(key): dijit("train", *agent(timesteps, key[2]), *where, "--out", str(runs[key]))
@@ -238,7 +253,11 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
             "homography": over_seeds(over_protocol_seeds("homography", b)),
             "homography_identified": over_seeds(over_protocol_seeds("homography_identified", b)),
         }
-        for kind in ("unit", "true", "distribution"):
+        for kind in AGENT_KINDS:
+            if kind not in kinds:
+                if f"{kind}_agent" in recorded["builds"][str(b)]:
+                    r[f"{kind}_agent"] = recorded["builds"][str(b)][f"{kind}_agent"]
+                continue
             # per training seed, its mean over the protocol seeds; sd: over the training seeds
             per_seed = {
                 str(s): mean_per_eye(over_protocol_seeds(f"{kind}_seed{s}", b))
@@ -255,7 +274,8 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
         if "distribution_agent" in r:
             r["unit_agent_below_distribution_agent"] = per_eye(r["unit_agent"], r["distribution_agent"], share_below)
         out["builds"][str(b)] = r
-    out["train_wall_s"] = train_s
+    kept = {} if recorded is None else recorded["train_wall_s"]
+    out["train_wall_s"] = {name: kept[name] for name in sorted(kept) if name.split("_")[0] not in kinds} | train_s
     out["command"] = (
         f"per build N: dijit calibrate --build-seed N --landing-approach {LANDING_APPROACH_DEG} "
         f"--image-size {SWEEP_SIZE}; dijit identify; dijit train --agent features --no-imu --seed S "
@@ -264,6 +284,16 @@ def unit_agents(work: Path, builds=BUILDS, seeds=SEEDS, timesteps: int = TIMESTE
         "--seed P (P = 0-3; the homography also with --build unit.json)"
     )
     return out
+
+
+def refresh_calibrated(section: dict, work: Path) -> dict:
+    """`section` (a recorded unit_agents section) with everything that depends on a calibration
+    measured again (after a change to the calibration: its board, its sweep); the agents trained
+    on the true builds and over builds 1-16 keep their recorded scores."""
+    if section.get("protocol_seeds") != list(PROTOCOL_SEEDS):
+        raise ValueError(f"the recorded section was scored on protocol seeds {section.get('protocol_seeds')}, not {list(PROTOCOL_SEEDS)}")
+    builds = [int(b) for b in section["builds"]]
+    return unit_agents(work, builds, section["seeds"], section["timesteps"], CALIBRATED_KINDS, section)
 
 
 def _ints(text: str, what: str) -> list[int]:

@@ -1,9 +1,14 @@
 """The calibration ChArUco board and the ArUco target marker, defined once for scene and detector.
 
-The board is sized to cover a +/-20 deg pan/tilt sweep at 0.7 m: 12 x 9 squares of 60 mm
-(measured in an early prototype of this project: an 8 x 6 board of 40 mm squares at 0.7 m lost
-all its corners at 20 deg tilt). The target is an ArUco marker from another
-dictionary, so it can never be mistaken for a board marker (the paper's experiment: an ArUco
+The board covers every view of the default sweep (pan -35..35, tilt -25..25 motor values) at
+0.7 m: 20 x 14 squares of 55 mm (1.10 x 0.77 m, an A0 print). With twin version 3's 12 x 9 board of
+60 mm squares the outermost pan column lost the board on one side (its edge left the image: 4-5
+corners, 6 needed; up to 10 of that column's 11 views), so on that side the calibrated range ended
+a grid step short and a few protocol saccades per build were planned beyond it. Measured on builds
+0, 1, 100 and 102 at 640x432 and 320x216: every view usable, at least 12 corners in each (an early
+prototype's 8 x 6 board of 40 mm squares lost all its corners at 20 deg tilt). Its 140 markers
+come from DICT_5X5_250, whose first 100 are DICT_5X5_100's. The target is an ArUco marker from
+another dictionary, so it can never be mistaken for a board marker (the paper's experiment: an ArUco
 marker whose centre OpenCV detects).
 """
 
@@ -18,15 +23,20 @@ import numpy as np
 
 @dataclasses.dataclass(frozen=True)
 class BoardSpec:
-    squares_x: int = 12
-    squares_y: int = 9
-    square_m: float = 0.060
-    marker_m: float = 0.045
-    dictionary: int = cv2.aruco.DICT_5X5_100
+    squares_x: int = 20
+    squares_y: int = 14
+    square_m: float = 0.055
+    marker_m: float = 0.041
+    dictionary: int = cv2.aruco.DICT_5X5_250
 
     @property
     def size_m(self) -> tuple[float, float]:
         return self.squares_x * self.square_m, self.squares_y * self.square_m
+
+    @property
+    def tag(self) -> str:
+        """A short name for file names: squares and square size, e.g. "charuco20x14_55mm"."""
+        return f"charuco{self.squares_x}x{self.squares_y}_{self.square_m * 1000:g}mm"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -28,6 +28,12 @@ def test_every_section_is_recorded_and_every_figure_lies_in_its_band(recorded):
     assert figures.check_bands(recorded) == []
 
 
+def test_every_calibrated_section_was_measured_with_the_default_board(recorded):
+    """A calibration with another board sees other views and corners: such a section is stale."""
+    stale = [n for n in figures.CALIBRATED_SECTIONS if recorded[n].get("calibration_board") != figures.BOARD.tag]
+    assert stale == [], f"calibrated with another board than {figures.BOARD.tag}: {stale}"
+
+
 def test_a_section_of_an_older_twin_compares_with_that_twins_controller():
     recorded = {"controller": {"homography": "v1"}, "ppo": {}}  # neither says its version: 1
     figures.record_section(recorded, "controller", {"homography": "v2"}, twin_version=2)
@@ -74,7 +80,7 @@ def test_baselines_alone_are_refused_where_there_is_no_recorded_section_of_this_
     out.write_text(json.dumps({"tasks_ppo": {"twin_version": figures.TWIN_VERSION - 1}}))
     cases = [
         (["--baselines"], "--baselines needs --only"),
-        (["--baselines", "--only", "controller"], "--baselines takes sections among pixels_ppo, tasks_ppo"),
+        (["--baselines", "--only", "controller"], "--baselines takes sections among ablations, pixels_ppo, tasks_ppo, unit_agents"),
         (["--baselines", "--only", "pixels_ppo"], "pixels_ppo is not in the output file"),
         (["--baselines", "--only", "tasks_ppo"], f"measured on twin version {figures.TWIN_VERSION - 1}"),
     ]

@@ -14,6 +14,7 @@ from baselines.homography.calibration_file import (
     save_calibration,
 )
 from baselines.homography.synthetic import ideal_eyes, synthetic_calibration
+from dijit_gym.markers import BoardSpec
 
 
 @pytest.fixture()
@@ -69,8 +70,11 @@ def test_damaged_files_are_refused(tmp_path, calibration):
 def test_the_default_place_is_a_per_user_cache_named_by_build(tmp_path, monkeypatch):
     monkeypatch.setenv("DIJIT_GYM_CACHE", str(tmp_path))
     path = default_calibration_path("seed3/abc", (640, 432))
-    assert path == tmp_path / "calibrations" / "seed3_abc_640x432.json"  # a real head's: no twin version
-    assert default_calibration_path("seed3/abc", (640, 432), 1).name == "seed3_abc_640x432_twin1.json"
+    # a real head's: no twin version; every name says the board, so a new default board recalibrates
+    assert path == tmp_path / "calibrations" / "seed3_abc_640x432_charuco20x14_55mm.json"
+    assert default_calibration_path("seed3/abc", (640, 432), 1).name == "seed3_abc_640x432_twin1_charuco20x14_55mm.json"
+    old_board = BoardSpec(squares_x=12, squares_y=9, square_m=0.06, marker_m=0.045)
+    assert default_calibration_path("seed3/abc", (640, 432), 3, old_board).name == "seed3_abc_640x432_twin3_charuco12x9_60mm.json"
     monkeypatch.delenv("DIJIT_GYM_CACHE")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert default_calibration_path("nominal-1", (84, 84)).parent == tmp_path / "xdg" / "dijit-gym" / "calibrations"

@@ -95,3 +95,13 @@ def test_marker_assets_are_what_the_generator_makes():
     target = cv2.imread(str(ASSET_DIR / "aruco_target.png"), cv2.IMREAD_GRAYSCALE)
     assert np.array_equal(board, markers.board_image())
     assert np.array_equal(target, markers.target_image())
+
+
+def test_the_rendered_board_has_the_board_specs_size():
+    """The plane the texture is drawn on is the printed board's size (the scene's ground-truth
+    board pose and the calibration's corner positions assume it)."""
+    from dijit_gym import markers
+
+    model = mujoco.MjModel.from_xml_path(str(ASSET_DIR / "scene.xml"))
+    half = model.geom("board").size[:2]
+    assert np.allclose(2 * half, markers.BOARD.size_m)

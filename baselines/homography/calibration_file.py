@@ -154,12 +154,17 @@ def cache_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "dijit-gym"
 
 
-def default_calibration_path(build_id: str, image_size: tuple[int, int], twin_version: int | None = None) -> Path:
+def default_calibration_path(
+    build_id: str, image_size: tuple[int, int], twin_version: int | None = None, board=None
+) -> Path:
     """Where the user cache keeps a build's calibration at one image size, on one twin version (a
-    real head, `twin_version=None`, has none), so a new twin version calibrates afresh."""
+    real head, `twin_version=None`, has none), with one board, so that a new twin version or a new
+    default board calibrates afresh (`board`: a `markers.BoardSpec`, default the default board)."""
+    if board is None:
+        from dijit_gym.markers import BOARD as board  # OpenCV, only when a path is asked for
     safe = re.sub(r"[^A-Za-z0-9._-]+", "_", build_id).strip("_") or "build"
     twin = "" if twin_version is None else f"_twin{int(twin_version)}"
-    return cache_dir() / "calibrations" / f"{safe}_{int(image_size[0])}x{int(image_size[1])}{twin}.json"
+    return cache_dir() / "calibrations" / f"{safe}_{int(image_size[0])}x{int(image_size[1])}{twin}_{board.tag}.json"
 
 
 # ---- (de)serialisation -------------------------------------------------------------------------

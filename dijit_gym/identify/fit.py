@@ -52,7 +52,12 @@ from dijit_gym.sim.eye_geometry import CameraPoses, eye_intrinsics
 MIN_VIEWS = 12  # per camera, with at least MIN_VIEW_CORNERS corners: a tenth of the 130 of a default sweep
 MIN_VIEW_CORNERS = 6  # as the homography calibration's min_corners
 BOARD_SCALE = (0.02,) * 3 + (0.01,) * 3  # rad, m: the board pose's fit units
-PRIOR_PX = 2.0  # the landing prior's weight in the first fit: a corner's noise, pixels of a 640-wide image
+# The landing prior's weight in the first fit (pixels of a 640-wide image a spread): stiff, so that
+# the landing offsets do not trade against the linkages' phases along a nearly flat valley (at 2 px,
+# build 3's default sweep at 320x216 with the 20 x 14 board started the last fit from a right pan
+# phase 29 deg off, its landing offsets 3 deg RMS, and ended there); the last fit weighs it by the
+# corners' own noise.
+PRIOR_PX = 10.0
 OBSERVED_MAX_SE = 1.0  # in units of a parameter's spread: above it the sweep does not pin it down
 LANDING_SAMPLES = 8  # builds drawn to estimate the spread of the servos' landing offsets
 LANDING_VIEWS = 16  # sweep views (evenly spread) they are replayed on

@@ -29,7 +29,7 @@ costs 20-50x (shared/MEASURED.md).
            diffuse="0.45 0.45 0.45" specular="0 0 0"/>
     <!-- plane normals (+z local) face the head; local +x is the image's right-to-left... see markers.py -->
     <body name="board" mocap="true" pos="0.795 0 0.25" zaxis="-1 0 0">
-      <geom name="board" type="plane" size="0.36 0.27 0.36" material="board" contype="0" conaffinity="0"/>
+      <geom name="board" type="plane" size="0.55 0.385 0.55" material="board" contype="0" conaffinity="0"/>
     </body>
     <body name="target" mocap="true" pos="0.6 0 0.25" zaxis="-1 0 0">
       <geom name="target" type="plane" size="0.045 0.045 0.045" material="target" contype="0"
