@@ -205,6 +205,7 @@ def unit_agents(
             runs["true", b, seed] = unit[b].parent / f"true_agent_seed{seed}"
             trainings["true", b, seed] = ["--build-seed", str(b)]
     runs = {key: run_dir for key, run_dir in runs.items() if key[0] in kinds}
+    trainings = {key: where for key, where in trainings.items() if key[0] in kinds}
     run_all(
         {
             run_name(key): dijit("train", *agent(timesteps, key[2]), *where, "--out", str(runs[key]))
@@ -291,7 +292,8 @@ def refresh_calibrated(section: dict, work: Path) -> dict:
     measured again (after a change to the calibration: its board, its sweep); the agents trained
     on the true builds and over builds 1-16 keep their recorded scores."""
     if section.get("protocol_seeds") != list(PROTOCOL_SEEDS):
-        raise ValueError(f"the recorded section was scored on protocol seeds {section.get('protocol_seeds')}, not {list(PROTOCOL_SEEDS)}")
+        recorded = section.get("protocol_seeds")
+        raise ValueError(f"the recorded section was scored on protocol seeds {recorded}, not {list(PROTOCOL_SEEDS)}")
     builds = [int(b) for b in section["builds"]]
     return unit_agents(work, builds, section["seeds"], section["timesteps"], CALIBRATED_KINDS, section)
 

@@ -80,7 +80,7 @@ def test_baselines_alone_are_refused_where_there_is_no_recorded_section_of_this_
     out.write_text(json.dumps({"tasks_ppo": {"twin_version": figures.TWIN_VERSION - 1}}))
     cases = [
         (["--baselines"], "--baselines needs --only"),
-        (["--baselines", "--only", "controller"], "--baselines takes sections among ablations, pixels_ppo, tasks_ppo, unit_agents"),
+        (["--baselines", "--only", "controller"], "--baselines takes sections among ablations, pixels_ppo, tasks_ppo"),
         (["--baselines", "--only", "pixels_ppo"], "pixels_ppo is not in the output file"),
         (["--baselines", "--only", "tasks_ppo"], f"measured on twin version {figures.TWIN_VERSION - 1}"),
     ]

@@ -74,7 +74,8 @@ def test_the_default_place_is_a_per_user_cache_named_by_build(tmp_path, monkeypa
     assert path == tmp_path / "calibrations" / "seed3_abc_640x432_charuco20x14_55mm.json"
     assert default_calibration_path("seed3/abc", (640, 432), 1).name == "seed3_abc_640x432_twin1_charuco20x14_55mm.json"
     old_board = BoardSpec(squares_x=12, squares_y=9, square_m=0.06, marker_m=0.045)
-    assert default_calibration_path("seed3/abc", (640, 432), 3, old_board).name == "seed3_abc_640x432_twin3_charuco12x9_60mm.json"
+    old_name = default_calibration_path("seed3/abc", (640, 432), 3, old_board).name
+    assert old_name == "seed3_abc_640x432_twin3_charuco12x9_60mm.json"
     monkeypatch.delenv("DIJIT_GYM_CACHE")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert default_calibration_path("nominal-1", (84, 84)).parent == tmp_path / "xdg" / "dijit-gym" / "calibrations"

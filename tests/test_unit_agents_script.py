@@ -104,3 +104,16 @@ def test_an_agents_figure_is_its_mean_over_protocol_seeds():
         "2": {"left": 0.8, "right": 1.1},
     }
     assert unit_agents.mean_per_eye(per_protocol) == {"left": pytest.approx(0.8), "right": pytest.approx(0.9)}
+
+
+def test_a_refresh_keeps_only_agents_that_never_see_a_calibration_and_needs_their_record(tmp_path):
+    """refresh_calibrated retrains the agents on identified twins (they depend on the calibration)
+    and takes the others' figures from the record; refused before any work where it cannot."""
+    assert unit_agents.CALIBRATED_KINDS == ("unit",)
+    with pytest.raises(ValueError, match="need a recorded section"):
+        unit_agents.unit_agents(tmp_path / "a", kinds=("unit",))
+    with pytest.raises(ValueError, match="must include 'unit'"):
+        unit_agents.unit_agents(tmp_path / "b", kinds=("true",), recorded={})
+    with pytest.raises(ValueError, match="protocol seeds \\[0\\], not \\[0, 1, 2, 3\\]"):
+        unit_agents.refresh_calibrated({"protocol_seeds": [0], "builds": {"0": {}}}, tmp_path / "c")
+    assert not any((tmp_path / d).exists() for d in "abc")
