@@ -1,12 +1,13 @@
 """The calibration ChArUco board and the ArUco target marker, defined once for scene and detector.
 
-The board covers every view of the default sweep (pan -35..35, tilt -25..25 motor values) at
+The board covers every view of the default sweep (pan -40..40, tilt -25..25 motor values) at
 0.7 m: 20 x 14 squares of 55 mm (1.10 x 0.77 m, an A0 print). With twin version 3's 12 x 9 board of
-60 mm squares the outermost pan column lost the board on one side (its edge left the image: 4-5
-corners, 6 needed; up to 10 of that column's 11 views), so on that side the calibrated range ended
-a grid step short and a few protocol saccades per build were planned beyond it. Measured on builds
-0, 1, 100 and 102 at 640x432 and 320x216: every view usable, at least 12 corners in each (an early
-prototype's 8 x 6 board of 40 mm squares lost all its corners at 20 deg tilt). Its 140 markers
+60 mm squares the outermost pan column of the sweep's -35..35 lost the board on one side (its edge
+left the image: 4-5 corners, 6 needed; up to 10 of that column's 11 views, extrapolated from their
+neighbours), and a wider sweep would have lost more. Measured on builds 0, 1, 2, 101 and 102 at
+640x432 and on 0, 1 and 102 at 320x216 with a second approach: every view usable, at least 10 and
+8 corners in each (an early prototype's 8 x 6 board of 40 mm squares lost all its corners at 20
+deg tilt). Its 140 markers
 come from DICT_5X5_250, whose first 100 are DICT_5X5_100's. The target is an ArUco marker from
 another dictionary, so it can never be mistaken for a board marker (the paper's experiment: an ArUco
 marker whose centre OpenCV detects).
