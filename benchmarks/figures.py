@@ -94,21 +94,21 @@ BANDS = {
     # Deterministic evaluations on the twin: bands of about +/-0.1 deg around the recorded run,
     # wide enough for another platform's floating point, narrow enough to catch a twin change.
     "controller.homography.0.*.primary_mean_deg": (0.95, 1.3),
-    "controller.homography.1.*.primary_mean_deg": (0.85, 1.7),
+    "controller.homography.1.*.primary_mean_deg": (0.85, 1.85),  # its left eye: 1.56, 1.71 with pan -40..40
     "controller.homography.2.*.primary_mean_deg": (0.9, 1.25),
     "controller.homography.100.*.primary_mean_deg": (1.1, 1.55),
     "controller.homography.101.*.primary_mean_deg": (0.9, 1.2),
     "controller.homography.102.*.primary_mean_deg": (1.0, 1.4),
     "controller.homography.*.*.corrective_mean_deg": (0.55, 1.0),
     "controller.homography.*.*.primary_frac_lt_1": (0.25, 0.75),
-    "controller.homography.*.*.primary_frac_lt_2": (0.7, 1.0),
+    "controller.homography.*.*.primary_frac_lt_2": (0.65, 1.0),  # build 1 left 0.70; the 75 % target: the mean
     "controller.homography.*.*.fig5_ratio": (0.6, 2.6),  # the > 12 deg bin holds 26 trials: noisy
     "controller.homography.*.*.std_over_mean": (0.38, 0.8),
-    # Issue 10's targets: under 2 % of the 175 trials lost by ArUco (met on the mean over the builds;
-    # twin version 3: 4, 2.3 %, on build 0's left eye), no saccade beyond the calibration (version 3:
-    # 2 on build 100's left eye, none elsewhere).
-    "controller.homography.*.*.n_lost": (0, 4),
-    "controller.homography.*.*.out_of_range_plans": (0, 2),
+    # Issue 10's targets: under 2 % of the 175 trials lost by ArUco (3 at most), no saccade beyond
+    # the calibration (with pan -35..35 and the 12 x 9 board: 2 on build 100's left eye; 4 lost on
+    # build 0's left eye).
+    "controller.homography.*.*.n_lost": (0, 3),
+    "controller.homography.*.*.out_of_range_plans": (0, 0),
     "controller.naive.*.*.primary_mean_deg": (2.4, 3.2),
     "controller.naive.*.*.corrective_mean_deg": (0.9, 1.4),
     "controller.random.0.*.primary_mean_deg": (14.0, 20.0),
