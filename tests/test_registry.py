@@ -39,7 +39,18 @@ def test_the_project_registers_its_policies_commands_and_backends():
     )
     assert backends.backend_names() == ("hardware", "mujoco")
     commands = set(registry.names(registry.COMMANDS))
-    assert commands == {"bench", "calibrate", "demo", "emulator", "evaluate", "identify", "record", "render", "train"}
+    assert commands == {
+        "bench",
+        "board",
+        "calibrate",
+        "demo",
+        "emulator",
+        "evaluate",
+        "identify",
+        "record",
+        "render",
+        "train",
+    }
     assert task_names() == ("fixation", "none", "pursuit", "search", "stabilize")
 
 
