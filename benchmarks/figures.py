@@ -117,7 +117,8 @@ BANDS = {
     "error_budget.variants.overshoot alone.*.primary_mean_deg": (0.3, 0.7),  # the amplitude-dependent cause
     # Timings: 2-core machines, idle to shared with other work (README, Benchmarks), whose speed
     # differs 2-3x from one session to the next; the ratios move by a third from one run to the
-    # next when the other core is busy. Calibration sweeps 165 views since twin version 1 (117 before).
+    # next when the other core is busy. Calibration sweeps 187 views (from twin version 1 to pan
+    # -40..40: 165; 117 before).
     "bench.c.features.env_steps_per_s": (150, 3000),
     "bench.c.features.overhead_ratio": (1.0, 2.2),
     "bench.c.pixels.env_steps_per_s": (80, 1500),

@@ -7,10 +7,9 @@ left the image: 4-5 corners, 6 needed; up to 10 of that column's 11 views, extra
 neighbours), and a wider sweep would have lost more. Measured on builds 0, 1, 2, 101 and 102 at
 640x432 and on 0, 1 and 102 at 320x216 with a second approach: every view usable, at least 10 and
 8 corners in each (an early prototype's 8 x 6 board of 40 mm squares lost all its corners at 20
-deg tilt). Its 140 markers
-come from DICT_5X5_250, whose first 100 are DICT_5X5_100's. The target is an ArUco marker from
-another dictionary, so it can never be mistaken for a board marker (the paper's experiment: an ArUco
-marker whose centre OpenCV detects).
+deg tilt). Its 140 markers come from DICT_5X5_250, whose first 100 are DICT_5X5_100's. The target
+is an ArUco marker from another dictionary, so it can never be mistaken for a board marker (the
+paper's experiment: an ArUco marker whose centre OpenCV detects).
 """
 
 from __future__ import annotations

@@ -49,7 +49,7 @@ from dijit_gym.markers import BOARD, BoardSpec, board_corners_local
 from dijit_gym.sim.build import LANDING_FACTOR_RANGE, LANDING_TRACK_MAX_DEG, BuildParams
 from dijit_gym.sim.eye_geometry import CameraPoses, eye_intrinsics
 
-MIN_VIEWS = 12  # per camera, with at least MIN_VIEW_CORNERS corners: a tenth of the 130 of a default sweep
+MIN_VIEWS = 12  # per camera, with at least MIN_VIEW_CORNERS corners: a fifteenth of a default sweep (187)
 MIN_VIEW_CORNERS = 6  # as the homography calibration's min_corners
 BOARD_SCALE = (0.02,) * 3 + (0.01,) * 3  # rad, m: the board pose's fit units
 # The landing prior's weight in the first fit (pixels of a 640-wide image a spread): stiff, so that
