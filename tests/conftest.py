@@ -13,6 +13,18 @@ import pytest  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _own_calibration_cache(tmp_path_factory):
+    """Every test's calibrations in a cache of the session's own, never the user's
+    (~/.cache/dijit-gym): a calibration there may come from another checkout whose sweep differed
+    (its file name says build, size, twin version and board, not the grid), and tests must not
+    leave calibrations behind in it either. Subprocesses inherit it."""
+    patch = pytest.MonkeyPatch()
+    patch.setenv("DIJIT_GYM_CACHE", str(tmp_path_factory.mktemp("dijit_gym_cache")))
+    yield
+    patch.undo()
+
+
 def load_benchmark(name: str):
     """benchmarks/NAME.py as a module (the folder is not a package; its scripts import each other
     by name, which they arrange themselves)."""
