@@ -3,6 +3,7 @@
 Sections (`--only A,B` runs some; the others keep their recorded values in the output file):
 - controller: homography and naive on builds 0, 1, 2 and the held-out builds 100-102, random
   on build 0; the paper's 175 trials, seed 0 (deterministic on a given machine).
+- controller_seeds: the homography on the same builds on protocol seeds 1-3.
 - error_budget: the homography on build 0 with each cause of error alone and all together.
 - bench: `dijit bench` (fair floors), with the C tick loop and with the numpy one.
 - calibration_bench: `benchmarks/bench_calibration.py` (calibration beside its floor, saccade time).
@@ -110,6 +111,11 @@ BANDS = {
     "controller.homography.*.*.n_lost": (0, 3),
     "controller.homography.*.*.out_of_range_plans": (0, 0),
     "controller.naive.*.*.primary_mean_deg": (2.4, 3.2),
+    # The homography on protocol seeds 1-3: each run's figures as wide as the per-build bands above.
+    "controller_seeds.homography.*.*.*.primary_mean_deg": (0.85, 1.9),
+    "controller_seeds.homography.*.*.*.std_over_mean": (0.38, 0.9),
+    "controller_seeds.homography.*.*.*.n_lost": (0, 3),
+    "controller_seeds.homography.*.*.*.out_of_range_plans": (0, 0),
     "controller.naive.*.*.corrective_mean_deg": (0.9, 1.4),
     "controller.random.0.*.primary_mean_deg": (14.0, 20.0),
     "error_budget.variants.none.*.primary_mean_deg": (0.2, 0.45),
@@ -215,10 +221,10 @@ def _eye_figures(report: dict) -> dict:
     return out
 
 
-def _protocol():
+def _protocol(seed: int = 0):
     from dijit_gym.evaluation.protocol import ProtocolConfig
 
-    return ProtocolConfig(repeat_positions=0, repeats=0, seed=0)  # the 175 trials; as `dijit evaluate`'s
+    return ProtocolConfig(repeat_positions=0, repeats=0, seed=seed)  # the 175 trials; as `dijit evaluate`'s
 
 
 def controller(work: Path) -> dict:
@@ -232,6 +238,26 @@ def controller(work: Path) -> dict:
         )
         out[policy][str(build)] = {"build_id": report["build_id"], **_eye_figures(report)}
     out["command"] = "dijit evaluate --policy P --build-seed N  (175 trials, seed 0)"
+    return out
+
+
+CONTROLLER_PROTOCOL_SEEDS = (1, 2, 3)  # beside the controller section's protocol seed 0
+
+
+def controller_seeds(work: Path) -> dict:
+    """The homography on the controller builds on protocol seeds 1-3 (the controller section holds
+    seed 0): four 175-trial runs a build, so that a shape statistic's miss on one run can be told
+    from its noise (a different plan changes every later random draw, so runs differ)."""
+    from dijit_gym.evaluation.evaluate import evaluate
+
+    out = {"seeds": list(CONTROLLER_PROTOCOL_SEEDS), "homography": {}}
+    for build in CONTROLLER_BUILDS:
+        runs = out["homography"][str(build)] = {}
+        for seed in CONTROLLER_PROTOCOL_SEEDS:
+            folder = work / f"homography_{build}_seed{seed}"
+            report, _ = evaluate("homography", build=build, out_dir=folder, config=_protocol(seed), progress=False)
+            runs[str(seed)] = _eye_figures(report)
+    out["command"] = "dijit evaluate --policy homography --build-seed N --seed S --repeatability 0 0  (S = 1-3)"
     return out
 
 
@@ -609,6 +635,7 @@ def line_noise(work: Path) -> dict:
 
 SECTIONS = {
     "controller": controller,
+    "controller_seeds": controller_seeds,
     "error_budget": error_budget,
     "bench": bench,
     "calibration_bench": calibration_bench,
@@ -624,8 +651,8 @@ SECTIONS = {
 }
 # The sections whose figures depend on a calibration (the board it was taken with is recorded).
 CALIBRATED_SECTIONS = (
-    "controller", "error_budget", "calibration_bench", "ablations", "pixels_ppo", "tasks_ppo", "unit_agents",
-    "demo", "hardware_link",
+    "controller", "controller_seeds", "error_budget", "calibration_bench", "ablations", "pixels_ppo", "tasks_ppo",
+    "unit_agents", "demo", "hardware_link",
 )  # fmt: skip
 # The sections whose baselines `--baselines` measures again, keeping their agents' recorded scores
 # (agents take hours to train; a baseline, minutes).
@@ -706,6 +733,30 @@ def controller_table(f: dict) -> str:
             f"| {lost} | {_pair(n, 'primary_mean_deg')} deg | {_pair(n, 'corrective_mean_deg')} deg |"
         )
     return "\n".join(rows)
+
+
+def controller_seeds_text(seed0: dict, seeds: dict) -> str:
+    """The homography over protocol seeds 0-3 on the controller builds, on the mean, left / right."""
+    runs = [
+        runs_of_build
+        for build in CONTROLLER_BUILDS
+        for runs_of_build in (seed0["homography"][str(build)], *seeds["homography"][str(build)].values())
+    ]
+
+    def mean(cam: str, key: str) -> float:
+        return statistics.fmean(r[cam][key] for r in runs)
+
+    beyond = sum(r[cam]["out_of_range_plans"] for r in runs for cam in EYES)
+    lost = max(r[cam]["n_lost"] for r in runs for cam in EYES)
+    beyond_text = "no saccade is planned beyond the" if beyond == 0 else f"{beyond} saccades are planned beyond the"
+    return (
+        f"{len(runs)} runs of 175 trials an eye) the std / mean is "
+        + " / ".join(f"{mean(cam, 'std_over_mean'):.2f}" for cam in EYES)
+        + " on the mean, the mean primary error "
+        + " / ".join(f"{mean(cam, 'primary_mean_deg'):.2f}" for cam in EYES)
+        + f" deg, {beyond_text}\ncalibration and at most {lost} of a run's 175 targets are lost "
+        + f"({100 * lost / 175:.1f} %)."
+    )
 
 
 def error_budget_table(variants: dict) -> str:
@@ -1072,6 +1123,7 @@ def quotes(figures: dict) -> dict[str, tuple[str, str]]:
         for agent, n in (("features", 16), ("pixels", 8))
     ]
     readme["hardware link"] = hardware_link_text(figures["hardware_link"])
+    readme["controller over seeds"] = controller_seeds_text(figures["controller"], figures["controller_seeds"])
     agents_md = {"ppo seeds": seeds, "training bench": "\n".join(rows)}
     agents_md["pixels ablations"] = pixels_ablation_table(figures["pixels_ppo"])
     agents_md["ablations"] = ablation_table(figures["ablations"], ppo_f, controller_of(figures, "ablations"))
