@@ -111,13 +111,13 @@ BANDS = {
     "controller.homography.*.*.n_lost": (0, 3),
     "controller.homography.*.*.out_of_range_plans": (0, 0),
     "controller.naive.*.*.primary_mean_deg": (2.4, 3.2),
+    "controller.naive.*.*.corrective_mean_deg": (0.9, 1.4),
+    "controller.random.0.*.primary_mean_deg": (14.0, 20.0),
     # The homography on protocol seeds 1-3: each run's figures as wide as the per-build bands above.
     "controller_seeds.homography.*.*.*.primary_mean_deg": (0.85, 1.9),
     "controller_seeds.homography.*.*.*.std_over_mean": (0.38, 0.9),
     "controller_seeds.homography.*.*.*.n_lost": (0, 3),
     "controller_seeds.homography.*.*.*.out_of_range_plans": (0, 0),
-    "controller.naive.*.*.corrective_mean_deg": (0.9, 1.4),
-    "controller.random.0.*.primary_mean_deg": (14.0, 20.0),
     "error_budget.variants.none.*.primary_mean_deg": (0.2, 0.45),
     "error_budget.variants.all.*.primary_mean_deg": (0.85, 1.3),
     "error_budget.variants.overshoot alone.*.primary_mean_deg": (0.3, 0.7),  # the amplitude-dependent cause
@@ -738,9 +738,9 @@ def controller_table(f: dict) -> str:
 def controller_seeds_text(seed0: dict, seeds: dict) -> str:
     """The homography over protocol seeds 0-3 on the controller builds, on the mean, left / right."""
     runs = [
-        runs_of_build
+        run
         for build in CONTROLLER_BUILDS
-        for runs_of_build in (seed0["homography"][str(build)], *seeds["homography"][str(build)].values())
+        for run in (seed0["homography"][str(build)], *seeds["homography"][str(build)].values())
     ]
 
     def mean(cam: str, key: str) -> float:
